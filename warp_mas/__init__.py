@@ -1,0 +1,32 @@
+"""warp-mas: light propagation through 2D and 3D absorption grids with NVIDIA Warp.
+
+The paper's three steps (Andrade, Ramos, Kotsarenko, "A Multi-Agent System Approach Applied to
+Light Raycasting") are three modules: ``scene`` (initialisation), ``propagate`` (light
+propagation into the ``blackboard``) and ``kernels.shading`` (shading computation).
+"""
+
+__version__ = "0.1.0"
+
+from .blackboard import Blackboard
+from .propagate import propagate
+from .result import Result
+from .scene import EMPTY, OPAQUE, PointLight, Scene
+
+__all__ = ["__version__", "Blackboard", "EMPTY", "OPAQUE", "PointLight", "Result", "Scene", "propagate"]
+
+
+def __getattr__(name):
+    # Lazily import the parts that pull in file formats, so `import warp_mas` stays light.
+    lazy = {
+        "load_scene": ("scenefile", "load_scene"),
+        "write_exr": ("io.exr", "write_exr"),
+        "read_exr": ("io.exr", "read_exr"),
+        "write_nvdb": ("io.nvdb", "write_nvdb"),
+        "read_nvdb": ("io.nvdb", "read_nvdb"),
+    }
+    if name in lazy:
+        import importlib
+
+        module, attr = lazy[name]
+        return getattr(importlib.import_module(f".{module}", __name__), attr)
+    raise AttributeError(f"module 'warp_mas' has no attribute {name!r}")

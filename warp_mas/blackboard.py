@@ -1,0 +1,66 @@
+"""The blackboard: the shared repository the rays write into (paper, section 3.2).
+
+On the device it is two arrays per light and cell: the sum of the transmittances of the rays
+(or sub-cell samples) recorded there, as fixed-point integers (``value * 2**40``), and their
+count. Fixed point makes the sums independent of the order rays arrive in (the same result on
+every run, on every device) and lets the incremental updater take a ray back out exactly.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+FIXED_SCALE = float(2**40)
+
+
+class Blackboard:
+    """Per-light, per-cell ray data on a Warp device.
+
+    Parameters
+    ----------
+    n_lights : int
+    grid : tuple of int
+        ``(ny, nx)`` or ``(nz, ny, nx)``.
+    device : str or warp.context.Device
+    """
+
+    def __init__(self, n_lights: int, grid: tuple[int, ...], device):
+        self.grid = tuple(int(n) for n in grid)
+        self.n_lights = int(n_lights)
+        self.n_cells = int(np.prod(self.grid))
+        self.device = wp.get_device(device)
+        self.transmittance_fixed = wp.zeros((self.n_lights, self.n_cells), dtype=wp.vec3l, device=self.device)
+        self.count = wp.zeros((self.n_lights, self.n_cells), dtype=wp.int32, device=self.device)
+
+    def zero(self):
+        self.transmittance_fixed.zero_()
+        self.count.zero_()
+
+    @property
+    def nbytes(self) -> int:
+        """Device memory held, in bytes."""
+        return self.n_lights * self.n_cells * (3 * 8 + 4)
+
+    @property
+    def transmittance_sum(self) -> np.ndarray:
+        """Sum of recorded transmittances, float64, shape ``(n_lights,) + grid + (3,)``."""
+        fixed = self.transmittance_fixed.numpy().reshape((self.n_lights,) + self.grid + (3,))
+        return fixed.astype(np.float64) / FIXED_SCALE
+
+    @property
+    def ray_count(self) -> np.ndarray:
+        """Rays (Bresenham) or sub-cell samples (exact) recorded per light and cell."""
+        return self.count.numpy().reshape((self.n_lights,) + self.grid).astype(np.int64)
+
+    @property
+    def mean_transmittance(self) -> np.ndarray:
+        """Mean transmittance per light and cell; 0 where no ray arrived."""
+        count = self.ray_count[..., None]
+        return np.where(count > 0, self.transmittance_sum / np.maximum(count, 1), 0.0)
+
+    def ray_color_sum(self, lights) -> np.ndarray:
+        """The paper's blackboard content: the sum of the colours of the rays per cell
+        (``intensity * color * transmittance``), shape ``(n_lights,) + grid + (3,)``."""
+        radiance = np.array([np.multiply(l.color, l.intensity) for l in lights], dtype=np.float64)
+        return self.transmittance_sum * radiance.reshape((self.n_lights,) + (1,) * len(self.grid) + (3,))

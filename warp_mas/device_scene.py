@@ -1,0 +1,91 @@
+"""A scene uploaded to a Warp device: the arrays every kernel reads.
+
+2D grids are lifted to one-cell-thick 3D slabs (``warp_mas.rays``) so that every kernel has one
+code path. Nothing here launches a kernel.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from .kernels.shading import FALLOFF_CODES
+from .rays import boundary_cells, light_cells, volume_positions, volume_shape
+from .scene import Scene
+
+
+def transmission_of(absorption: np.ndarray) -> np.ndarray:
+    """``1 - a`` per cell in float32, the factor of one Bresenham step."""
+    return np.float32(1.0) - absorption.astype(np.float32)
+
+
+def extinction_of(absorption: np.ndarray) -> np.ndarray:
+    """``sigma = -ln(1 - a)`` per cell length, float32; ``inf`` for opaque cells."""
+    with np.errstate(divide="ignore"):
+        return (-np.log1p(-absorption.astype(np.float64))).astype(np.float32)
+
+
+class DeviceScene:
+    """Device arrays of a scene: absorption-derived grids, light data and ray targets."""
+
+    def __init__(self, scene: Scene, device=None):
+        self.device = wp.get_device(device)
+        self.grid = scene.shape
+        self.ndim = scene.ndim
+        self.shape3 = volume_shape(self.grid)
+        self.shape_vec = wp.vec3i(*self.shape3)
+        self.n_cells = int(np.prod(self.grid))
+        self.lights = list(scene.lights)
+        self.n_lights = len(self.lights)
+        positions = np.array([l.position for l in self.lights], dtype=np.float64)
+        self.light_positions_np = volume_positions(positions, self.ndim)
+        self.light_cells_np = light_cells(positions, self.grid)
+        radiance = np.array([np.multiply(l.color, l.intensity) for l in self.lights], dtype=np.float32)
+        falloff = np.array([FALLOFF_CODES[l.falloff] for l in self.lights], dtype=np.int32)
+        self.light_positions = wp.array(self.light_positions_np, dtype=wp.vec3, device=self.device)
+        self.light_cells = wp.array(self.light_cells_np, dtype=wp.vec3i, device=self.device)
+        self.light_radiance = wp.array(radiance, dtype=wp.vec3, device=self.device)
+        self.light_falloff = wp.array(falloff, dtype=wp.int32, device=self.device)
+        self._ray_ends = None
+        self._all_rays = None
+        self._all_cells = None
+        self.set_absorption(scene.absorption)
+
+    def set_absorption(self, absorption: np.ndarray):
+        """Upload a new absorption grid (new arrays: a recorded tape keeps the old ones)."""
+        self.absorption_np = np.ascontiguousarray(absorption, dtype=np.float32)
+        flat = self.absorption_np.reshape(self.n_cells, 3)
+        self.transmission = wp.array(transmission_of(flat), dtype=wp.vec3, device=self.device)
+        self.extinction = wp.array(extinction_of(flat), dtype=wp.vec3, device=self.device)
+
+    @property
+    def ray_ends_np(self) -> np.ndarray:
+        return boundary_cells(self.grid)
+
+    @property
+    def ray_ends(self) -> wp.array:
+        """Target cell of every Bresenham ray: the boundary cells, ``(n_rays,)`` vec3i."""
+        if self._ray_ends is None:
+            self._ray_ends = wp.array(self.ray_ends_np, dtype=wp.vec3i, device=self.device)
+        return self._ray_ends
+
+    @property
+    def n_rays(self) -> int:
+        return self.ray_ends.shape[0]
+
+    @property
+    def all_rays(self) -> wp.array:
+        if self._all_rays is None:
+            self._all_rays = wp.array(np.arange(self.n_rays, dtype=np.int32), dtype=wp.int32, device=self.device)
+        return self._all_rays
+
+    @property
+    def all_cells(self) -> wp.array:
+        if self._all_cells is None:
+            self._all_cells = wp.array(np.arange(self.n_cells, dtype=np.int32), dtype=wp.int32, device=self.device)
+        return self._all_cells
+
+    @property
+    def jitter(self) -> wp.vec3:
+        """Axes along which sub-cell samples move: not z for a 2D grid."""
+        return wp.vec3(0.0 if self.ndim == 2 else 1.0, 1.0, 1.0)

@@ -1,0 +1,104 @@
+"""Bresenham ray casting (the paper's light propagation), one code path for 2D and 3D.
+
+A 2D grid ``(ny, nx)`` runs as a 3D grid ``(1, ny, nx)``: with no motion along z the 3D
+Bresenham below reduces exactly to the 2D algorithm.
+
+The N-dimensional Bresenham used here needs no "major axis": with ``n = max_i |d_i|`` every axis
+keeps an error term ``e_i = 2|d_i| - n``; at each step an axis moves when ``e_i > 0`` (then
+``e_i -= 2n``) and ``e_i += 2|d_i|``. The major axis has ``e = n > 0`` and so moves every step;
+for two axes this is the textbook algorithm (``D = 2dy - dx``; ``if D > 0: y += 1; D -= 2dx``;
+``D += 2dy``). A ray visits ``n + 1`` cells, its start and end cells included.
+
+The blackboard accumulators are fixed-point integers (see ``warp_mas.blackboard``), so that
+adding and later subtracting a ray's contribution is exact, and sums do not depend on the order
+in which rays arrive (deterministic on every device).
+"""
+
+import warp as wp
+
+#: Fixed-point scale of the transmittance sums: 2**40.
+FIXED_SCALE = wp.constant(1099511627776.0)
+
+
+@wp.func
+def to_fixed(t: wp.vec3) -> wp.vec3l:
+    return wp.vec3l(
+        wp.int64(wp.float64(t[0]) * wp.float64(FIXED_SCALE) + wp.float64(0.5)),
+        wp.int64(wp.float64(t[1]) * wp.float64(FIXED_SCALE) + wp.float64(0.5)),
+        wp.int64(wp.float64(t[2]) * wp.float64(FIXED_SCALE) + wp.float64(0.5)),
+    )
+
+
+@wp.func
+def cell_index(p: wp.vec3i, shape: wp.vec3i) -> int:
+    return (p[0] * shape[1] + p[1]) * shape[2] + p[2]
+
+
+@wp.func
+def ray_length(start: wp.vec3i, end: wp.vec3i) -> int:
+    """Number of Bresenham steps from ``start`` to ``end`` (cells visited minus one)."""
+    return wp.max(wp.max(wp.abs(end[0] - start[0]), wp.abs(end[1] - start[1])), wp.abs(end[2] - start[2]))
+
+
+@wp.kernel(enable_backward=False)
+def bresenham_deposit(
+    transmission: wp.array(dtype=wp.vec3),
+    shape: wp.vec3i,
+    light_cells: wp.array(dtype=wp.vec3i),
+    ray_ends: wp.array(dtype=wp.vec3i),
+    ray_ids: wp.array(dtype=wp.int32),
+    sign: wp.int64,
+    transmittance_sum: wp.array2d(dtype=wp.vec3l),
+    ray_count: wp.array2d(dtype=wp.int32),
+):
+    """Cast ray ``ray_ids[r]`` of light ``l`` for every launch index ``(l, r)``.
+
+    Every visited cell multiplies the ray's transmittance by its own ``1 - a`` and then writes
+    the modulated ray to the blackboard (``sign`` = +1 adds it, -1 takes it back out). The ray
+    ends at its boundary cell, or as soon as every channel is exactly zero.
+    """
+    l, r = wp.tid()
+    end = ray_ends[ray_ids[r]]
+    p = light_cells[l]
+    d = wp.vec3i(wp.abs(end[0] - p[0]), wp.abs(end[1] - p[1]), wp.abs(end[2] - p[2]))
+    s = wp.vec3i(wp.sign(end[0] - p[0]), wp.sign(end[1] - p[1]), wp.sign(end[2] - p[2]))
+    n = wp.max(wp.max(d[0], d[1]), d[2])
+    e0 = 2 * d[0] - n
+    e1 = 2 * d[1] - n
+    e2 = 2 * d[2] - n
+    z = p[0]
+    y = p[1]
+    x = p[2]
+    t = wp.vec3(1.0, 1.0, 1.0)
+    count_sign = wp.int32(sign)
+    for _step in range(n + 1):
+        c = (z * shape[1] + y) * shape[2] + x
+        t = wp.cw_mul(t, transmission[c])
+        wp.atomic_add(transmittance_sum, l, c, to_fixed(t) * sign)
+        wp.atomic_add(ray_count, l, c, count_sign)
+        if t[0] == 0.0 and t[1] == 0.0 and t[2] == 0.0:
+            break
+        if e0 > 0:
+            z += s[0]
+            e0 -= 2 * n
+        if e1 > 0:
+            y += s[1]
+            e1 -= 2 * n
+        if e2 > 0:
+            x += s[2]
+            e2 -= 2 * n
+        e0 += 2 * d[0]
+        e1 += 2 * d[1]
+        e2 += 2 * d[2]
+
+
+@wp.kernel(enable_backward=False)
+def bresenham_steps(
+    light_cells: wp.array(dtype=wp.vec3i),
+    ray_ends: wp.array(dtype=wp.vec3i),
+    ray_ids: wp.array(dtype=wp.int32),
+    steps: wp.array2d(dtype=wp.int32),
+):
+    """Upper bound of the cells each ray visits (its full length, before any early stop)."""
+    l, r = wp.tid()
+    steps[l, r] = ray_length(light_cells[l], ray_ends[ray_ids[r]]) + 1

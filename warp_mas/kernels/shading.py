@@ -1,0 +1,64 @@
+"""Step 3 of the paper: reduce the blackboard to one value per cell.
+
+Per light and cell, the mean transmittance of the rays (or sub-cell samples) recorded there,
+times the light's ``intensity * color`` and distance falloff; then the lights are combined
+(mean: the paper's soft-shadow composition; sum: irradiance). The blackboard holds fixed-point
+sums, so the result does not depend on the order rays were deposited in.
+"""
+
+import warp as wp
+
+from .bresenham import FIXED_SCALE
+
+FALLOFF_CODES = {"none": 0, "inverse": 1, "inverse_square": 2}
+
+#: Distances below half a cell are clamped so that the light's own cell stays finite.
+MIN_DISTANCE = wp.constant(0.5)
+
+
+@wp.func
+def falloff_factor(code: int, p: wp.vec3, q: wp.vec3) -> float:
+    if code == 0:
+        return 1.0
+    r = wp.max(wp.length(q - p), MIN_DISTANCE)
+    if code == 1:
+        return 1.0 / r
+    return 1.0 / (r * r)
+
+
+@wp.func
+def mean_transmittance(tsum: wp.vec3l, count: int) -> wp.vec3:
+    if count == 0:
+        return wp.vec3(0.0)
+    inv = wp.float64(1.0) / (wp.float64(FIXED_SCALE) * wp.float64(count))
+    return wp.vec3(
+        float(wp.float64(tsum[0]) * inv), float(wp.float64(tsum[1]) * inv), float(wp.float64(tsum[2]) * inv)
+    )
+
+
+@wp.kernel(enable_backward=False)
+def shade(
+    transmittance_sum: wp.array2d(dtype=wp.vec3l),
+    ray_count: wp.array2d(dtype=wp.int32),
+    shape: wp.vec3i,
+    light_positions: wp.array(dtype=wp.vec3),
+    light_radiance: wp.array(dtype=wp.vec3),
+    light_falloff: wp.array(dtype=wp.int32),
+    combine_weight: float,
+    per_light: wp.array2d(dtype=wp.vec3),
+    shading: wp.array(dtype=wp.vec3),
+):
+    """Per cell ``c``: every light's hard shading, and their weighted sum."""
+    c = wp.tid()
+    z = c / (shape[1] * shape[2])
+    y = (c / shape[2]) % shape[1]
+    x = c % shape[2]
+    centre = wp.vec3(float(z) + 0.5, float(y) + 0.5, float(x) + 0.5)
+    total = wp.vec3(0.0)
+    for l in range(light_positions.shape[0]):
+        t = mean_transmittance(transmittance_sum[l, c], ray_count[l, c])
+        f = falloff_factor(light_falloff[l], light_positions[l], centre)
+        value = wp.cw_mul(light_radiance[l], t) * f
+        per_light[l, c] = value
+        total += value
+    shading[c] = total * combine_weight

@@ -1,0 +1,167 @@
+"""Step 2 of the paper, light propagation, and the ``propagate`` entry point.
+
+``propagate`` validates, allocates the blackboard, launches the ray kernels, then the shading
+reduction (``warp_mas.kernels.shading``), and returns NumPy arrays. The launch helpers below are
+shared with the incremental ``Propagator`` and the gradient code.
+"""
+
+from __future__ import annotations
+
+import time
+from numbers import Integral
+
+import numpy as np
+import warp as wp
+
+from .blackboard import Blackboard
+from .device_scene import DeviceScene
+from .kernels import bresenham as kb
+from .kernels import exact as ke
+from .kernels import shading as ks
+from .result import Result
+from .scene import Scene
+
+METHODS = ("bresenham", "exact")
+COMBINES = ("mean", "sum")
+
+
+def resolve_settings(scene: Scene, method=None, combine=None, samples=None) -> tuple[str, str, int]:
+    """Fill unset arguments from the scene's ``[render]`` table, then validate all three."""
+    if not isinstance(scene, Scene):
+        raise TypeError(f"scene must be a warp_mas.Scene, got {type(scene).__name__}")
+    method = scene.render.get("method", "bresenham") if method is None else method
+    combine = scene.render.get("combine", "mean") if combine is None else combine
+    samples = scene.render.get("samples", 1) if samples is None else samples
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if combine not in COMBINES:
+        raise ValueError(f"combine must be one of {COMBINES}, got {combine!r}")
+    if isinstance(samples, bool) or not isinstance(samples, Integral):
+        raise TypeError(f"samples must be an int, got {samples!r}")
+    if samples < 1:
+        raise ValueError(f"samples must be >= 1, got {samples!r}")
+    if method == "bresenham" and samples != 1:
+        raise ValueError(f"samples applies to method='exact' only; got samples={samples!r} with method='bresenham'")
+    return method, combine, int(samples)
+
+
+def cast_bresenham(dscene: DeviceScene, blackboard: Blackboard, ray_ids: wp.array, sign: int = 1):
+    """Cast the rays ``ray_ids`` of every light and add (``sign=1``) or remove (-1) their data."""
+    if ray_ids.shape[0] == 0:
+        return
+    wp.launch(
+        kb.bresenham_deposit,
+        dim=(dscene.n_lights, ray_ids.shape[0]),
+        inputs=[dscene.transmission, dscene.shape_vec, dscene.light_cells, dscene.ray_ends, ray_ids, wp.int64(sign)],
+        outputs=[blackboard.transmittance_fixed, blackboard.count],
+        device=dscene.device,
+    )
+
+
+def cast_exact(dscene: DeviceScene, blackboard: Blackboard, cell_ids: wp.array, samples: int):
+    """Compute (overwrite) the blackboard entries of the cells ``cell_ids`` for every light."""
+    if cell_ids.shape[0] == 0:
+        return
+    wp.launch(
+        ke.exact_gather,
+        dim=(dscene.n_lights, cell_ids.shape[0]),
+        inputs=[dscene.extinction, dscene.shape_vec, dscene.light_positions, cell_ids, int(samples), dscene.jitter],
+        outputs=[blackboard.transmittance_fixed, blackboard.count],
+        device=dscene.device,
+    )
+
+
+def shade(dscene: DeviceScene, blackboard: Blackboard, combine: str, per_light=None, shading=None):
+    """Reduce the blackboard to ``(per_light, shading)`` device arrays (allocated if not given)."""
+    if per_light is None:
+        per_light = wp.empty((dscene.n_lights, dscene.n_cells), dtype=wp.vec3, device=dscene.device)
+    if shading is None:
+        shading = wp.empty(dscene.n_cells, dtype=wp.vec3, device=dscene.device)
+    weight = 1.0 / dscene.n_lights if combine == "mean" else 1.0
+    wp.launch(
+        ks.shade,
+        dim=dscene.n_cells,
+        inputs=[blackboard.transmittance_fixed, blackboard.count, dscene.shape_vec, dscene.light_positions,
+                dscene.light_radiance, dscene.light_falloff, weight],
+        outputs=[per_light, shading],
+        device=dscene.device,
+    )
+    return per_light, shading
+
+
+def exact_work(dscene: DeviceScene, cell_ids: np.ndarray | None, samples: int) -> int:
+    """Cells crossed by all exact-mode segments (one per light, cell and sample)."""
+    shape3 = np.array(dscene.shape3)
+    cells = np.arange(dscene.n_cells) if cell_ids is None else np.asarray(cell_ids)
+    idx = np.stack(np.unravel_index(cells, dscene.shape3), axis=1)
+    work = 0
+    for lc in dscene.light_cells_np:
+        work += int(np.abs(idx - np.clip(lc, 0, shape3 - 1)).sum()) + len(cells)
+    return work * int(samples)
+
+
+def make_result(dscene: DeviceScene, blackboard: Blackboard, per_light, shading, *, scene: Scene, method: str,
+                combine: str, samples: int, stats: dict) -> Result:
+    """Copy device outputs to NumPy and wrap them with their settings."""
+    grid = dscene.grid
+    result = Result(
+        shading=shading.numpy().reshape(grid + (3,)),
+        per_light=per_light.numpy().reshape((dscene.n_lights,) + grid + (3,)),
+        blackboard=blackboard,
+        method=method,
+        combine=combine,
+        lights=list(scene.lights),
+        voxel_size=scene.voxel_size,
+        origin=tuple(scene.origin),
+        name=scene.name,
+        samples=samples,
+        stats=stats,
+    )
+    result.device_shading = shading
+    result.device_per_light = per_light
+    return result
+
+
+def propagate(scene: Scene, method: str | None = None, combine: str | None = None, *, samples: int | None = None,
+              device=None) -> Result:
+    """Propagate every light through the scene and compute its shading.
+
+    Parameters
+    ----------
+    scene : Scene
+        Absorption grid (2D or 3D) and point lights.
+    method : {"bresenham", "exact"}, optional
+        ``"bresenham"`` (the paper): rays from each light to the centre of every boundary cell,
+        stepped cell to cell, each visited cell counting one cell length. ``"exact"``: for every
+        cell, the exact Beer-Lambert transmittance along the segment from the light to the cell
+        centre (Amanatides-Woo traversal with exact lengths). Default: the scene's ``[render]``
+        setting, else ``"bresenham"``.
+    combine : {"mean", "sum"}, optional
+        How the lights' hard shadings combine: their average (the paper's soft shadows) or sum.
+    samples : int, optional
+        Sub-cell samples per cell for ``method="exact"`` (stratified, anti-aliased shading);
+        1 samples the cell centre.
+    device : str, optional
+        Warp device (``"cpu"``, ``"cuda:0"``); default Warp's default device.
+
+    Returns
+    -------
+    Result
+        ``shading`` (grid + (3,)), ``per_light`` ((n_lights,) + grid + (3,)), ``blackboard`` and
+        ``stats`` (``seconds``, ``work``: cells visited by all rays, ``full``: True).
+    """
+    method, combine, samples = resolve_settings(scene, method, combine, samples)
+    start = time.perf_counter()
+    dscene = DeviceScene(scene, device)
+    blackboard = Blackboard(dscene.n_lights, dscene.grid, dscene.device)
+    if method == "bresenham":
+        cast_bresenham(dscene, blackboard, dscene.all_rays)
+    else:
+        cast_exact(dscene, blackboard, dscene.all_cells, samples)
+    per_light, shading = shade(dscene, blackboard, combine)
+    result = make_result(dscene, blackboard, per_light, shading, scene=scene, method=method, combine=combine,
+                         samples=samples, stats={})
+    seconds = time.perf_counter() - start
+    work = int(result.blackboard.ray_count.sum()) if method == "bresenham" else exact_work(dscene, None, samples)
+    result.stats = {"seconds": seconds, "work": work, "full": True, "device": str(dscene.device)}
+    return result

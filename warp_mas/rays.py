@@ -1,0 +1,61 @@
+"""Ray geometry shared by every propagation method: boundary cells, light cells, and the
+lifting of 2D grids to one-cell-thick 3D slabs so that the kernels have one code path.
+
+A 2D grid ``(ny, nx)`` is computed as ``(1, ny, nx)``; a 2D position ``(y, x)`` becomes
+``(0.5, y, x)``, the middle of that single layer, so that no ray ever moves along z.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def volume_shape(grid: tuple[int, ...]) -> tuple[int, int, int]:
+    """``(ny, nx)`` -> ``(1, ny, nx)``; a 3D shape is returned unchanged."""
+    grid = tuple(int(n) for n in grid)
+    return (1,) * (3 - len(grid)) + grid
+
+
+def volume_positions(positions, ndim: int) -> np.ndarray:
+    """Lift ``(n, ndim)`` positions to ``(n, 3)`` float32, placing 2D points at ``z = 0.5``."""
+    positions = np.asarray(positions, dtype=np.float32).reshape(-1, ndim)
+    if ndim == 3:
+        return np.ascontiguousarray(positions)
+    return np.concatenate([np.full((len(positions), 1), 0.5, np.float32), positions], axis=1)
+
+
+def boundary_cells(grid: tuple[int, ...]) -> np.ndarray:
+    """Every cell on the grid's boundary (edges in 2D, the six faces in 3D), once each.
+
+    Returns an ``(n_rays, 3)`` int32 array of ``(z, y, x)`` indices in raster order: the ray
+    targets of the Bresenham method. In 2D the z index is 0.
+    """
+    grid = tuple(int(n) for n in grid)
+    mask = np.zeros(grid, dtype=bool)
+    for axis, n in enumerate(grid):
+        index = [slice(None)] * len(grid)
+        index[axis] = 0
+        mask[tuple(index)] = True
+        index[axis] = n - 1
+        mask[tuple(index)] = True
+    cells = np.argwhere(mask).astype(np.int32)
+    if len(grid) == 2:
+        cells = np.concatenate([np.zeros((len(cells), 1), np.int32), cells], axis=1)
+    return np.ascontiguousarray(cells)
+
+
+def light_cells(positions, grid: tuple[int, ...]) -> np.ndarray:
+    """The cell that holds each light, as ``(n_lights, 3)`` int32 ``(z, y, x)``."""
+    grid = tuple(int(n) for n in grid)
+    positions = np.asarray(positions, dtype=np.float64).reshape(-1, len(grid))
+    cells = np.floor(positions).astype(np.int64)
+    cells = np.clip(cells, 0, np.array(grid) - 1).astype(np.int32)
+    if len(grid) == 2:
+        cells = np.concatenate([np.zeros((len(cells), 1), np.int32), cells], axis=1)
+    return np.ascontiguousarray(cells)
+
+
+def cell_centres(grid: tuple[int, ...]) -> np.ndarray:
+    """Centres of all cells, shape ``grid + (ndim,)``, in grid coordinates."""
+    axes = [np.arange(n, dtype=np.float64) + 0.5 for n in grid]
+    return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)

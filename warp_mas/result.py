@@ -1,0 +1,54 @@
+"""What a propagation returns: the shading (step 3 of the paper) and the blackboard behind it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .scene import PointLight
+
+
+@dataclass
+class Result:
+    """Shading of a scene, as NumPy arrays on the host.
+
+    Attributes
+    ----------
+    shading : ndarray of float32, shape ``grid + (3,)``
+        Linear HDR RGB per cell: the lights' hard shadings combined by ``combine``.
+    per_light : ndarray of float32, shape ``(n_lights,) + grid + (3,)``
+        Each light's own hard shading.
+    blackboard : Blackboard
+        The per-light, per-cell ray data the propagation wrote.
+    method, combine : str
+        How it was computed.
+    lights : list of PointLight
+    voxel_size : float
+    origin : tuple of float
+    name : str
+    samples : int
+        Sub-cell samples per cell (``method="exact"``); 1 for Bresenham.
+    stats : dict
+        ``seconds``, ``work`` (cells visited by all rays), ``full`` and the like.
+    """
+
+    shading: np.ndarray
+    per_light: np.ndarray
+    blackboard: object
+    method: str
+    combine: str
+    lights: list[PointLight]
+    voxel_size: float = 1.0
+    origin: tuple[float, ...] = ()
+    name: str = "scene"
+    samples: int = 1
+    stats: dict = field(default_factory=dict)
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return tuple(self.shading.shape[:-1])
+
+    @property
+    def ndim(self) -> int:
+        return self.shading.ndim - 1
