@@ -19,10 +19,33 @@ def transmission_of(absorption: np.ndarray) -> np.ndarray:
     return np.float32(1.0) - absorption.astype(np.float32)
 
 
+#: Extinction standing for ``a = 1``: ``exp(-1e30 * l)`` is 0 for any length above 1e-28, and a
+#: zero-length crossing adds 0 instead of ``inf * 0 = NaN``.
+OPAQUE_EXTINCTION = 1.0e30
+
+
 def extinction_of(absorption: np.ndarray) -> np.ndarray:
-    """``sigma = -ln(1 - a)`` per cell length, float32; ``inf`` for opaque cells."""
+    """``sigma = -ln(1 - a)`` per cell length, float32; ``OPAQUE_EXTINCTION`` for opaque cells."""
     with np.errstate(divide="ignore"):
-        return (-np.log1p(-absorption.astype(np.float64))).astype(np.float32)
+        sigma = -np.log1p(-absorption.astype(np.float64))
+    return np.minimum(sigma, OPAQUE_EXTINCTION).astype(np.float32)
+
+
+def absorbing_box(absorption: np.ndarray) -> tuple[tuple[int, int, int], tuple[int, int, int]]:
+    """Lower and upper (exclusive) cell corner of the cells that absorb anything, as 3D
+    ``(z, y, x)``; an empty box ``(0,0,0), (0,0,0)`` for an empty grid."""
+    occupied = np.any(absorption > 0, axis=-1)
+    if absorption.ndim == 3:
+        occupied = occupied[None]
+    if not occupied.any():
+        return (0, 0, 0), (0, 0, 0)
+    lo, hi = [], []
+    for axis in range(3):
+        other = tuple(a for a in range(3) if a != axis)
+        where = np.flatnonzero(occupied.any(axis=other))
+        lo.append(int(where[0]))
+        hi.append(int(where[-1]) + 1)
+    return tuple(lo), tuple(hi)
 
 
 class DeviceScene:
@@ -57,6 +80,8 @@ class DeviceScene:
         flat = self.absorption_np.reshape(self.n_cells, 3)
         self.transmission = wp.array(transmission_of(flat), dtype=wp.vec3, device=self.device)
         self.extinction = wp.array(extinction_of(flat), dtype=wp.vec3, device=self.device)
+        lo, hi = absorbing_box(self.absorption_np)
+        self.box_lo, self.box_hi = wp.vec3i(*lo), wp.vec3i(*hi)
 
     @property
     def ray_ends_np(self) -> np.ndarray:

@@ -65,7 +65,8 @@ def cast_exact(dscene: DeviceScene, blackboard: Blackboard, cell_ids: wp.array, 
     wp.launch(
         ke.exact_gather,
         dim=(dscene.n_lights, cell_ids.shape[0]),
-        inputs=[dscene.extinction, dscene.shape_vec, dscene.light_positions, cell_ids, int(samples), dscene.jitter],
+        inputs=[dscene.extinction, dscene.shape_vec, dscene.light_positions, dscene.box_lo, dscene.box_hi, cell_ids,
+                int(samples), dscene.jitter],
         outputs=[blackboard.transmittance_fixed, blackboard.count],
         device=dscene.device,
     )

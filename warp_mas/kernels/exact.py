@@ -3,7 +3,8 @@
 For every cell and light, one segment per sub-cell sample runs from the light position to the
 sample point (the cell centre when there is one sample). The segment is walked cell by cell; in
 each cell the exact length ``l`` of the segment inside it multiplies that cell's extinction
-``sigma = -ln(1 - a)``. The march returns only the additive optical depth ``tau`` (no state is
+``sigma = -ln(1 - a)`` (opaque cells carry ``OPAQUE_EXTINCTION``, finite so that a segment
+of zero length through one adds 0, not NaN). The march returns only the additive optical depth ``tau`` (no state is
 multiplied across iterations), and ``exp(-tau)`` is applied after it, which keeps the loop
 differentiable (see WARP_NOTES.md) and makes the transmittance ``prod (1 - a) ** l`` exact.
 
@@ -31,61 +32,80 @@ def axis_step(p: float, d: float, cell: int):
 
 
 @wp.func
+def clip_to_box(p: wp.vec3, d: wp.vec3, lo: wp.vec3, hi: wp.vec3) -> wp.vec2:
+    """The part ``[t0, t1]`` of ``p + t d``, ``t`` in [0, 1], inside the box ``[lo, hi]``
+    (``t0 > t1`` when the segment misses it)."""
+    t0 = float(0.0)
+    t1 = float(1.0)
+    for i in range(3):
+        if d[i] != 0.0:
+            a = (lo[i] - p[i]) / d[i]
+            b = (hi[i] - p[i]) / d[i]
+            t0 = wp.max(t0, wp.min(a, b))
+            t1 = wp.min(t1, wp.max(a, b))
+        elif p[i] < lo[i] or p[i] > hi[i]:
+            t0 = 2.0
+    return wp.vec2(t0, t1)
+
+
+@wp.func
 def optical_depth(
     sigma: wp.array(dtype=wp.vec3),
     shape: wp.vec3i,
+    box_lo: wp.vec3i,
+    box_hi: wp.vec3i,
     p: wp.vec3,
     q: wp.vec3,
 ) -> wp.vec3:
     """Integral of the extinction along the straight segment from ``p`` to ``q``.
 
-    Each axis steps exactly ``|end_i - start_i|`` times, so the walk always ends in the cell of
-    ``q`` even when floating-point ties put a crossing on a cell corner.
+    Only the part of the segment inside ``[box_lo, box_hi)`` (the cells that hold any
+    absorption) is walked: outside it the extinction is zero. Each axis steps exactly the
+    number of cell boundaries between the first and last cell, so the walk cannot leave the box.
     """
+    tau = wp.vec3(0.0)
+    if box_hi[0] <= box_lo[0] or box_hi[1] <= box_lo[1] or box_hi[2] <= box_lo[2]:
+        return tau
     d = q - p
-    length = wp.length(d)
-    c0 = wp.clamp(int(wp.floor(p[0])), 0, shape[0] - 1)
-    c1 = wp.clamp(int(wp.floor(p[1])), 0, shape[1] - 1)
-    c2 = wp.clamp(int(wp.floor(p[2])), 0, shape[2] - 1)
-    e0 = wp.clamp(int(wp.floor(q[0])), 0, shape[0] - 1)
-    e1 = wp.clamp(int(wp.floor(q[1])), 0, shape[1] - 1)
-    e2 = wp.clamp(int(wp.floor(q[2])), 0, shape[2] - 1)
+    span = clip_to_box(p, d, wp.vec3(float(box_lo[0]), float(box_lo[1]), float(box_lo[2])),
+                       wp.vec3(float(box_hi[0]), float(box_hi[1]), float(box_hi[2])))
+    if span[0] >= span[1]:
+        return tau
+    a = p + d * span[0]
+    b = p + d * span[1]
+    c0 = wp.clamp(int(wp.floor(a[0])), box_lo[0], box_hi[0] - 1)
+    c1 = wp.clamp(int(wp.floor(a[1])), box_lo[1], box_hi[1] - 1)
+    c2 = wp.clamp(int(wp.floor(a[2])), box_lo[2], box_hi[2] - 1)
+    e0 = wp.clamp(int(wp.floor(b[0])), box_lo[0], box_hi[0] - 1)
+    e1 = wp.clamp(int(wp.floor(b[1])), box_lo[1], box_hi[1] - 1)
+    e2 = wp.clamp(int(wp.floor(b[2])), box_lo[2], box_hi[2] - 1)
     s0, tm0, td0 = axis_step(p[0], d[0], c0)
     s1, tm1, td1 = axis_step(p[1], d[1], c1)
     s2, tm2, td2 = axis_step(p[2], d[2], c2)
+    stride0 = shape[1] * shape[2]
+    stride1 = shape[2]
+    idx = c0 * stride0 + c1 * stride1 + c2
     n = wp.abs(e0 - c0) + wp.abs(e1 - c1) + wp.abs(e2 - c2)
-    tau = wp.vec3(0.0)
-    t = float(0.0)
+    t = span[0]
     for _i in range(n):
-        # advance the axis with the nearest crossing among those that still have to move
-        m0 = tm0
-        if c0 == e0:
-            m0 = 2.0e30
-        m1 = tm1
-        if c1 == e1:
-            m1 = 2.0e30
-        m2 = tm2
-        if c2 == e2:
-            m2 = 2.0e30
-        t_next = wp.min(wp.min(m0, m1), m2)
-        t_next = wp.clamp(t_next, t, 1.0)
-        seg = (t_next - t) * length
-        if seg > 0.0:
-            tau += sigma[(c0 * shape[1] + c1) * shape[2] + c2] * seg
-        t = t_next
-        if m0 <= m1 and m0 <= m2:
-            c0 += s0
+        # the nearest crossing moves; a finished axis's next crossing lies beyond the end
+        if tm0 < tm1 and tm0 < tm2:
+            tau += sigma[idx] * wp.max(tm0 - t, 0.0)
+            t = tm0
+            idx += s0 * stride0
             tm0 += td0
-        elif m1 <= m2:
-            c1 += s1
+        elif tm1 < tm2:
+            tau += sigma[idx] * wp.max(tm1 - t, 0.0)
+            t = tm1
+            idx += s1 * stride1
             tm1 += td1
         else:
-            c2 += s2
+            tau += sigma[idx] * wp.max(tm2 - t, 0.0)
+            t = tm2
+            idx += s2
             tm2 += td2
-    seg = (1.0 - t) * length
-    if seg > 0.0:
-        tau += sigma[(c0 * shape[1] + c1) * shape[2] + c2] * seg
-    return tau
+    tau += sigma[idx] * wp.max(span[1] - t, 0.0)
+    return tau * wp.length(d)
 
 
 @wp.func
@@ -123,6 +143,8 @@ def exact_gather(
     sigma: wp.array(dtype=wp.vec3),
     shape: wp.vec3i,
     light_positions: wp.array(dtype=wp.vec3),
+    box_lo: wp.vec3i,
+    box_hi: wp.vec3i,
     cell_ids: wp.array(dtype=wp.int32),
     samples: int,
     jitter: wp.vec3,
@@ -137,7 +159,7 @@ def exact_gather(
     p = light_positions[l]
     total = wp.vec3l(wp.int64(0), wp.int64(0), wp.int64(0))
     for j in range(samples):
-        tau = optical_depth(sigma, shape, p, sample_point(cell, c, j, samples, jitter))
+        tau = optical_depth(sigma, shape, box_lo, box_hi, p, sample_point(cell, c, j, samples, jitter))
         total += to_fixed(wp.vec3(wp.exp(-tau[0]), wp.exp(-tau[1]), wp.exp(-tau[2])))
     transmittance_sum[l, c] = total
     ray_count[l, c] = samples
