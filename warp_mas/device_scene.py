@@ -64,8 +64,11 @@ class DeviceScene:
         self.light_positions_np = volume_positions(positions, self.ndim)
         self.light_cells_np = light_cells(positions, self.grid)
         radiance = np.array([np.multiply(l.color, l.intensity) for l in self.lights], dtype=np.float32)
+        self.radiance_np = radiance
         falloff = np.array([FALLOFF_CODES[l.falloff] for l in self.lights], dtype=np.int32)
         self.light_positions = wp.array(self.light_positions_np, dtype=wp.vec3, device=self.device)
+        self.light_positions64 = wp.array(volume_positions(positions, self.ndim, np.float64), dtype=wp.vec3d,
+                                          device=self.device)
         self.light_cells = wp.array(self.light_cells_np, dtype=wp.vec3i, device=self.device)
         self.light_radiance = wp.array(radiance, dtype=wp.vec3, device=self.device)
         self.light_falloff = wp.array(falloff, dtype=wp.int32, device=self.device)

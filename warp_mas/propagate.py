@@ -82,7 +82,7 @@ def shade(dscene: DeviceScene, blackboard: Blackboard, combine: str, per_light=N
     wp.launch(
         ks.shade,
         dim=dscene.n_cells,
-        inputs=[blackboard.transmittance_fixed, blackboard.count, dscene.shape_vec, dscene.light_positions,
+        inputs=[blackboard.transmittance_fixed, blackboard.count, dscene.shape_vec, dscene.light_positions64,
                 dscene.light_radiance, dscene.light_falloff, weight],
         outputs=[per_light, shading],
         device=dscene.device,

@@ -16,12 +16,12 @@ def volume_shape(grid: tuple[int, ...]) -> tuple[int, int, int]:
     return (1,) * (3 - len(grid)) + grid
 
 
-def volume_positions(positions, ndim: int) -> np.ndarray:
-    """Lift ``(n, ndim)`` positions to ``(n, 3)`` float32, placing 2D points at ``z = 0.5``."""
-    positions = np.asarray(positions, dtype=np.float32).reshape(-1, ndim)
+def volume_positions(positions, ndim: int, dtype=np.float32) -> np.ndarray:
+    """Lift ``(n, ndim)`` positions to ``(n, 3)``, placing 2D points at ``z = 0.5``."""
+    positions = np.asarray(positions, dtype=dtype).reshape(-1, ndim)
     if ndim == 3:
         return np.ascontiguousarray(positions)
-    return np.concatenate([np.full((len(positions), 1), 0.5, np.float32), positions], axis=1)
+    return np.concatenate([np.full((len(positions), 1), 0.5, dtype), positions], axis=1)
 
 
 def boundary_cells(grid: tuple[int, ...]) -> np.ndarray:

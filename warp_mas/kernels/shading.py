@@ -17,23 +17,23 @@ MIN_DISTANCE = wp.constant(0.5)
 
 
 @wp.func
-def falloff_factor(code: int, p: wp.vec3, q: wp.vec3) -> float:
+def falloff_factor(code: int, p: wp.vec3d, q: wp.vec3d) -> wp.float64:
+    one = wp.float64(1.0)
     if code == 0:
-        return 1.0
-    r = wp.max(wp.length(q - p), MIN_DISTANCE)
+        return one
+    r = wp.max(wp.length(q - p), wp.float64(MIN_DISTANCE))
     if code == 1:
-        return 1.0 / r
-    return 1.0 / (r * r)
+        return one / r
+    return one / (r * r)
 
 
 @wp.func
-def mean_transmittance(tsum: wp.vec3l, count: int) -> wp.vec3:
+def mean_transmittance(tsum: wp.vec3l, count: int) -> wp.vec3d:
+    """Mean of the recorded transmittances, in float64 (the shading is rounded once, at the end)."""
     if count == 0:
-        return wp.vec3(0.0)
+        return wp.vec3d(wp.float64(0.0))
     inv = wp.float64(1.0) / (wp.float64(FIXED_SCALE) * wp.float64(count))
-    return wp.vec3(
-        float(wp.float64(tsum[0]) * inv), float(wp.float64(tsum[1]) * inv), float(wp.float64(tsum[2]) * inv)
-    )
+    return wp.vec3d(wp.float64(tsum[0]) * inv, wp.float64(tsum[1]) * inv, wp.float64(tsum[2]) * inv)
 
 
 @wp.kernel(enable_backward=False)
@@ -41,24 +41,25 @@ def shade(
     transmittance_sum: wp.array2d(dtype=wp.vec3l),
     ray_count: wp.array2d(dtype=wp.int32),
     shape: wp.vec3i,
-    light_positions: wp.array(dtype=wp.vec3),
+    light_positions: wp.array(dtype=wp.vec3d),
     light_radiance: wp.array(dtype=wp.vec3),
     light_falloff: wp.array(dtype=wp.int32),
     combine_weight: float,
     per_light: wp.array2d(dtype=wp.vec3),
     shading: wp.array(dtype=wp.vec3),
 ):
-    """Per cell ``c``: every light's hard shading, and their weighted sum."""
+    """Per cell ``c``: every light's hard shading, and their weighted sum (float64 inside,
+    rounded to float32 once; light positions in float64 so that the falloff is exact)."""
     c = wp.tid()
     z = c / (shape[1] * shape[2])
     y = (c / shape[2]) % shape[1]
     x = c % shape[2]
-    centre = wp.vec3(float(z) + 0.5, float(y) + 0.5, float(x) + 0.5)
-    total = wp.vec3(0.0)
+    centre = wp.vec3d(wp.float64(z) + wp.float64(0.5), wp.float64(y) + wp.float64(0.5), wp.float64(x) + wp.float64(0.5))
+    total = wp.vec3d(wp.float64(0.0))
     for l in range(light_positions.shape[0]):
         t = mean_transmittance(transmittance_sum[l, c], ray_count[l, c])
         f = falloff_factor(light_falloff[l], light_positions[l], centre)
-        value = wp.cw_mul(light_radiance[l], t) * f
-        per_light[l, c] = value
+        value = wp.cw_mul(wp.vec3d(light_radiance[l]), t) * f
+        per_light[l, c] = wp.vec3(value)
         total += value
-    shading[c] = total * combine_weight
+    shading[c] = wp.vec3(total * wp.float64(combine_weight))
