@@ -78,13 +78,42 @@ class DeviceScene:
         self.set_absorption(scene.absorption)
 
     def set_absorption(self, absorption: np.ndarray):
-        """Upload a new absorption grid (new arrays: a recorded tape keeps the old ones)."""
+        """Take a new absorption grid. The device grids derived from it are built on first use,
+        as new arrays: a tape that recorded the old ones keeps them intact."""
         self.absorption_np = np.ascontiguousarray(absorption, dtype=np.float32)
-        flat = self.absorption_np.reshape(self.n_cells, 3)
-        self.transmission = wp.array(transmission_of(flat), dtype=wp.vec3, device=self.device)
-        self.extinction = wp.array(extinction_of(flat), dtype=wp.vec3, device=self.device)
-        lo, hi = absorbing_box(self.absorption_np)
-        self.box_lo, self.box_hi = wp.vec3i(*lo), wp.vec3i(*hi)
+        self._transmission = None
+        self._extinction = None
+        self._box = None
+
+    @property
+    def transmission(self) -> wp.array:
+        """``1 - a`` per cell, ``(n_cells,)`` vec3: what one Bresenham step multiplies by."""
+        if self._transmission is None:
+            flat = self.absorption_np.reshape(self.n_cells, 3)
+            self._transmission = wp.array(transmission_of(flat), dtype=wp.vec3, device=self.device)
+        return self._transmission
+
+    @property
+    def extinction(self) -> wp.array:
+        """``-ln(1 - a)`` per cell length, ``(n_cells,)`` vec3: what the exact march integrates."""
+        if self._extinction is None:
+            flat = self.absorption_np.reshape(self.n_cells, 3)
+            self._extinction = wp.array(extinction_of(flat), dtype=wp.vec3, device=self.device)
+        return self._extinction
+
+    @property
+    def box_lo(self) -> wp.vec3i:
+        """Lower cell corner of the absorbing cells' bounding box (3D, ``(z, y, x)``)."""
+        if self._box is None:
+            self._box = absorbing_box(self.absorption_np)
+        return wp.vec3i(*self._box[0])
+
+    @property
+    def box_hi(self) -> wp.vec3i:
+        """Upper (exclusive) cell corner of the absorbing cells' bounding box."""
+        if self._box is None:
+            self._box = absorbing_box(self.absorption_np)
+        return wp.vec3i(*self._box[1])
 
     @property
     def ray_ends_np(self) -> np.ndarray:

@@ -123,8 +123,21 @@ def make_result(dscene: DeviceScene, blackboard: Blackboard, per_light, shading,
     return result
 
 
+def launch_in_chunks(cast, ids: wp.array, progress, chunks: int = 20):
+    """Run ``cast(ids)`` at once, or in slices reporting ``progress(done, total)`` after each."""
+    total = ids.shape[0]
+    if progress is None or total == 0:
+        cast(ids)
+        return
+    bounds = np.linspace(0, total, min(chunks, total) + 1).astype(int)
+    for lo, hi in zip(bounds[:-1], bounds[1:]):
+        cast(ids[int(lo):int(hi)])
+        wp.synchronize_device(ids.device)
+        progress(int(hi), total)
+
+
 def propagate(scene: Scene, method: str | None = None, combine: str | None = None, *, samples: int | None = None,
-              device=None) -> Result:
+              device=None, progress=None) -> Result:
     """Propagate every light through the scene and compute its shading.
 
     Parameters
@@ -144,6 +157,9 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
         1 samples the cell centre.
     device : str, optional
         Warp device (``"cpu"``, ``"cuda:0"``); default Warp's default device.
+    progress : callable, optional
+        ``progress(done, total)``, called as slices of the rays (or cells) finish; the launch is
+        then split into about 20 slices.
 
     Returns
     -------
@@ -156,9 +172,9 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
     dscene = DeviceScene(scene, device)
     blackboard = Blackboard(dscene.n_lights, dscene.grid, dscene.device)
     if method == "bresenham":
-        cast_bresenham(dscene, blackboard, dscene.all_rays)
+        launch_in_chunks(lambda ids: cast_bresenham(dscene, blackboard, ids), dscene.all_rays, progress)
     else:
-        cast_exact(dscene, blackboard, dscene.all_cells, samples)
+        launch_in_chunks(lambda ids: cast_exact(dscene, blackboard, ids, samples), dscene.all_cells, progress)
     per_light, shading = shade(dscene, blackboard, combine)
     result = make_result(dscene, blackboard, per_light, shading, scene=scene, method=method, combine=combine,
                          samples=samples, stats={})

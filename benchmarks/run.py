@@ -1,0 +1,191 @@
+"""warp-mas benchmarks: implementations side by side in one run, one JSON object per line.
+
+    python benchmarks/run.py --quick          # under about two minutes on one CPU core
+    python benchmarks/run.py                  # every case, 256^3 included
+    python benchmarks/run.py --only propagate # one group: propagate, 3d, gradients, incremental, render
+
+Propagation rows: ``case``, ``impl`` (reference, numpy, warp-cpu, warp-cuda where a GPU exists),
+``grid``, ``lights``, ``method``, ``seconds`` (best of a few runs, after compilation), ``steps``
+(cells visited by all rays), ``steps_per_s``. Ratio rows (``"impl": "ratio"``) compare two
+implementations measured in this same run; ``target`` is the issue's goal.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+import warp as wp  # noqa: E402
+
+wp.config.quiet = True
+
+import warp_mas as wm  # noqa: E402
+from warp_mas.numpy_baseline import bresenham_blackboard  # noqa: E402
+from warp_mas.reference import reference_propagate  # noqa: E402
+
+
+def emit(row: dict):
+    print(json.dumps(row), flush=True)
+
+
+def best_of(fn, repeats: int) -> tuple[float, object]:
+    best, out = float("inf"), None
+    for _ in range(repeats):
+        start = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - start)
+    return best, out
+
+
+def room_2d(n: int, n_lights: int) -> wm.Scene:
+    """A 2D room: floor, a few opaque boxes, a semi-opaque tinted pane, lights near the ceiling."""
+    a = np.zeros((n, n, 3), np.float32)
+    a[int(0.9 * n):, :] = 1.0
+    a[int(0.6 * n):int(0.9 * n), int(0.2 * n):int(0.3 * n)] = 1.0
+    a[int(0.5 * n):int(0.55 * n), int(0.45 * n):int(0.75 * n)] = (0.05, 0.6, 0.3)
+    a[int(0.3 * n):int(0.4 * n), int(0.6 * n):int(0.65 * n)] = 1.0
+    xs = np.linspace(0.3 * n, 0.7 * n, n_lights) if n_lights > 1 else [0.5 * n]
+    lights = [wm.PointLight((0.05 * n, float(x))) for x in xs]
+    return wm.Scene(a, lights, name=f"room2d_{n}")
+
+
+def medium_3d(n: int, n_lights: int) -> wm.Scene:
+    """A 3D room with an opaque floor and box and a semi-opaque coloured sphere of glass."""
+    a = np.zeros((n, n, n, 3), np.float32)
+    a[: max(1, n // 16)] = 1.0  # floor (z is up)
+    a[n // 16: n // 3, n // 5: n // 3, n // 5: n // 3] = 1.0
+    z, y, x = np.meshgrid(*[np.arange(n) + 0.5] * 3, indexing="ij")
+    ball = (z - 0.45 * n) ** 2 + (y - 0.6 * n) ** 2 + (x - 0.55 * n) ** 2 < (0.2 * n) ** 2
+    a[ball] = (0.02, 0.08, 0.2)
+    xs = np.linspace(0.3 * n, 0.7 * n, int(np.ceil(np.sqrt(n_lights))))
+    lights = [wm.PointLight((0.92 * n, float(yy), float(xx))) for yy in xs for xx in xs][:n_lights]
+    return wm.Scene(a, lights, name=f"medium3d_{n}")
+
+
+def warp_impls():
+    impls = [("warp-cpu", "cpu")]
+    if wp.is_cuda_available():
+        impls.append(("warp-cuda", "cuda:0"))
+    return impls
+
+
+def propagate_rows(scene: wm.Scene, case: str, method: str, repeats: int, extra_impls=()):
+    rows = []
+    for impl, device in warp_impls():
+        wm.propagate(scene, method=method, device=device)  # compile and warm up
+        seconds, res = best_of(lambda: (wm.propagate(scene, method=method, device=device), wp.synchronize())[0], repeats)
+        rows.append(dict(case=case, impl=impl, grid=list(scene.shape), lights=len(scene.lights), method=method,
+                         seconds=seconds, steps=res.stats["work"], steps_per_s=res.stats["work"] / seconds))
+    for impl, fn in extra_impls:
+        seconds, steps = best_of(fn, 1)
+        rows.append(dict(case=case, impl=impl, grid=list(scene.shape), lights=len(scene.lights), method=method,
+                         seconds=seconds, steps=steps, steps_per_s=steps / seconds))
+    for row in rows:
+        emit(row)
+    return {row["impl"]: row for row in rows}
+
+
+def ratio(case: str, fast: dict, slow: dict, target: str, key="steps_per_s"):
+    emit(dict(case=case, impl="ratio", of=f"{fast['impl']}/{slow['impl']}", metric=key,
+              value=fast[key] / slow[key] if key == "steps_per_s" else slow[key] / fast[key], target=target))
+
+
+def bench_propagate(quick: bool):
+    ref_n = 256 if quick else 512
+    # the reference agents: steps per second are measured on their own (smaller in --quick) grid
+    ref_scene = room_2d(ref_n, 1)
+    ref_seconds, ref = best_of(lambda: reference_propagate(ref_scene), 1)
+    ref_row = dict(case=f"2d_{ref_n}_1light", impl="reference", grid=[ref_n, ref_n], lights=1, method="bresenham",
+                   seconds=ref_seconds, steps=ref.steps, steps_per_s=ref.steps / ref_seconds)
+    emit(ref_row)
+
+    scene = room_2d(512, 1)
+    numpy_fn = ("numpy", lambda: bresenham_blackboard(scene.absorption, scene.light_positions, np.float32)[2])
+    rows = propagate_rows(scene, "2d_512_1light", "bresenham", 5, [numpy_fn])
+    ratio("2d_512_1light", rows["warp-cpu"], ref_row, ">= 1000")
+    ratio("2d_512_1light", rows["warp-cpu"], rows["numpy"], ">= 10")
+
+    scene16 = room_2d(512, 16)
+    numpy16 = ("numpy", lambda: bresenham_blackboard(scene16.absorption, scene16.light_positions, np.float32)[2])
+    rows16 = propagate_rows(scene16, "2d_512_16lights", "bresenham", 3, [numpy16])
+    ratio("2d_512_16lights", rows16["warp-cpu"], rows16["numpy"], ">= 10")
+
+    big = room_2d(1024, 1)
+    rows_big = propagate_rows(big, "2d_1024_1light", "bresenham", 5)
+    emit(dict(case="2d_1024_1light", impl="check", metric="warp-cpu seconds", value=rows_big["warp-cpu"]["seconds"],
+              target="< 0.1"))
+    propagate_rows(room_2d(512, 1), "2d_512_1light", "exact", 3)
+
+
+def bench_3d(quick: bool):
+    sizes = (64, 128) if quick else (64, 128, 256)
+    for n in sizes:
+        for n_lights in (1, 16):
+            if n == 256 and n_lights == 16:
+                methods = ("bresenham",)  # exact at 256^3 x 16 lights takes minutes on one core
+            elif quick and n == 128 and n_lights == 16:
+                methods = ("bresenham",)
+            else:
+                methods = ("bresenham", "exact")
+            scene = medium_3d(n, n_lights)
+            for method in methods:
+                rows = propagate_rows(scene, f"3d_{n}_{n_lights}lights", method, 1 if n >= 128 else 3)
+                if n == 128 and n_lights == 1:
+                    emit(dict(case=f"3d_128_1light_{method}", impl="check", metric="warp-cpu seconds",
+                              value=rows["warp-cpu"]["seconds"], target="< 1"))
+    # exact mode's accuracy beside Bresenham's: error against the analytic Beer-Lambert answer
+    n = 64
+    a = np.full((n, n, n, 3), 0.05, np.float32)
+    light = (n - 3.3, n / 2 + 0.2, n / 2 - 0.4)
+    scene = wm.Scene(a, [wm.PointLight(light)])
+    centres = np.stack(np.meshgrid(*[np.arange(n) + 0.5] * 3, indexing="ij"), -1)
+    truth = 0.95 ** np.linalg.norm(centres - np.array(light), axis=-1)
+    for method in ("bresenham", "exact"):
+        res = wm.propagate(scene, method=method, device="cpu")
+        err = np.abs(res.shading[..., 0] / truth - 1)
+        seconds, _ = best_of(lambda: wm.propagate(scene, method=method, device="cpu"), 3)
+        emit(dict(case="3d_64_uniform_accuracy", impl="warp-cpu", method=method, grid=[n] * 3, lights=1,
+                  mean_rel_error=float(err.mean()), max_rel_error=float(err.max()), seconds=seconds,
+                  ns_per_voxel=seconds / n**3 * 1e9))
+
+
+def bench_module(name: str, quick: bool):
+    import importlib
+
+    try:
+        module = importlib.import_module(name)
+    except ImportError as exc:
+        emit(dict(case=name, impl="skipped", reason=str(exc)))
+        return
+    for row in module.run(quick=quick, device="cpu"):
+        emit(row)
+
+
+GROUPS = {
+    "propagate": bench_propagate,
+    "3d": bench_3d,
+    "gradients": lambda quick: bench_module("bench_gradients", quick),
+    "incremental": lambda quick: bench_module("bench_incremental", quick),
+    "render": lambda quick: bench_module("bench_render", quick),
+}
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true", help="smaller cases, under about two minutes")
+    parser.add_argument("--only", choices=sorted(GROUPS), action="append", help="run only these groups")
+    args = parser.parse_args(argv)
+    for name in args.only or list(GROUPS):
+        GROUPS[name](args.quick)
+
+
+if __name__ == "__main__":
+    main()
