@@ -1,0 +1,316 @@
+"""Turning linear HDR shading into pictures: tone mapping, slices of volumes, montages.
+
+Everything here is plain NumPy (plus Pillow for labels), safe with NaN and inf, and returns new
+arrays. Shading is linear HDR RGB (values may exceed 1); these are display copies only.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+CURVES = ("aces", "reinhard", "clamp")
+
+#: Linear values are clipped to this (in float64) before the curve, so that huge or infinite
+#: inputs map to white instead of overflowing the rational curves into NaN.
+_MAX_LINEAR = 1.0e30
+
+#: Exposures are limited to this many stops either way (``2 ** 64`` is already absurd).
+_MAX_EXPOSURE = 64.0
+
+
+def _check_number(value, argument: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{argument} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{argument} must be finite, got {value!r}")
+    return value
+
+
+def aces_narkowicz(x: np.ndarray) -> np.ndarray:
+    """ACES filmic curve, Krzysztof Narkowicz's rational fit, clipped to ``[0, 1]``.
+
+    ``f(x) = x (2.51 x + 0.03) / (x (2.43 x + 0.59) + 0.14)``; increasing for ``x >= 0``.
+    """
+    return np.clip(x * (2.51 * x + 0.03) / (x * (2.43 * x + 0.59) + 0.14), 0.0, 1.0)
+
+
+def srgb_encode(x: np.ndarray) -> np.ndarray:
+    """The sRGB transfer function (IEC 61966-2-1) for linear values in ``[0, 1]``."""
+    x = np.clip(x, 0.0, 1.0)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
+
+
+def tonemap(hdr, exposure: float = 0.0, curve: str = "aces", gamma: float | str | None = 2.2) -> np.ndarray:
+    """Map linear HDR values to display values in ``[0, 1]``.
+
+    Parameters
+    ----------
+    hdr : array_like
+        Linear values of any shape (``(H, W, 3)`` RGB, ``(H, W)`` grey, a volume...).
+        Negative values and NaN map to 0, ``+inf`` to 1.
+    exposure : float, optional
+        In stops, within ``[-64, 64]``: the linear values are multiplied by ``2 ** exposure``
+        before the curve.
+    curve : {"aces", "reinhard", "clamp"}, optional
+        ``"aces"``: the Narkowicz fit of the ACES filmic curve; ``"reinhard"``: ``x / (1 + x)``;
+        ``"clamp"``: clip to ``[0, 1]``.
+    gamma : float, "srgb" or None, optional
+        Display encoding after the curve: ``y ** (1 / gamma)``, the sRGB transfer function, or
+        none (``None`` or ``1``).
+
+    Returns
+    -------
+    ndarray of float32
+        Same shape as ``hdr``, every value in ``[0, 1]``, non-decreasing in ``hdr``.
+    """
+    exposure = _check_number(exposure, "exposure")
+    if abs(exposure) > _MAX_EXPOSURE:
+        raise ValueError(f"exposure must be in [-{_MAX_EXPOSURE:g}, {_MAX_EXPOSURE:g}] stops, got {exposure!r}")
+    if curve not in CURVES:
+        raise ValueError(f"curve must be one of {CURVES}, got {curve!r}")
+    if isinstance(gamma, str):
+        if gamma != "srgb":
+            raise ValueError(f"gamma must be a number > 0, 'srgb' or None, got {gamma!r}")
+    elif gamma is not None:
+        gamma = _check_number(gamma, "gamma")
+        if gamma <= 0.0:
+            raise ValueError(f"gamma must be a number > 0, 'srgb' or None, got {gamma!r}")
+
+    x = np.asarray(hdr, dtype=np.float64)
+    x = np.nan_to_num(x, nan=0.0, posinf=_MAX_LINEAR, neginf=0.0)
+    x = np.clip(x * 2.0**exposure, 0.0, _MAX_LINEAR)
+    if curve == "aces":
+        y = aces_narkowicz(x)
+    elif curve == "reinhard":
+        y = x / (1.0 + x)
+    else:
+        y = np.clip(x, 0.0, 1.0)
+    if gamma == "srgb":
+        y = srgb_encode(y)
+    elif gamma is not None and gamma != 1.0:
+        y = np.power(y, 1.0 / gamma)
+    return np.clip(y, 0.0, 1.0).astype(np.float32)
+
+
+def to_uint8(img) -> np.ndarray:
+    """Quantise display values in ``[0, 1]`` to ``uint8`` (round to nearest; NaN -> 0).
+
+    A ``uint8`` array is returned unchanged (as a C-contiguous array). Floats outside
+    ``[0, 1]`` are clipped: tone-map HDR values first (:func:`tonemap`).
+    """
+    arr = np.asarray(img)
+    if arr.dtype == np.uint8:
+        return np.ascontiguousarray(arr)
+    if arr.dtype == np.bool_:
+        return np.ascontiguousarray(arr.astype(np.uint8) * 255)
+    if not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
+        raise TypeError(f"img must be a float or uint8 array, got dtype {arr.dtype}")
+    x = np.nan_to_num(arr.astype(np.float64), nan=0.0, posinf=1.0, neginf=0.0)
+    return np.ascontiguousarray(np.floor(np.clip(x, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8))
+
+
+def _check_volume(volume) -> np.ndarray:
+    vol = np.asarray(volume)
+    if vol.ndim == 4 and vol.shape[-1] not in (3, 4):
+        raise ValueError(f"volume must have shape (nz, ny, nx), (nz, ny, nx, 3) or (nz, ny, nx, 4), got {vol.shape}")
+    if vol.ndim not in (3, 4):
+        raise ValueError(f"volume must have shape (nz, ny, nx), (nz, ny, nx, 3) or (nz, ny, nx, 4), got {vol.shape}")
+    return vol
+
+
+def _check_axis(axis) -> int:
+    if isinstance(axis, bool) or not isinstance(axis, (int, np.integer)) or not -3 <= int(axis) <= 2:
+        raise ValueError(f"axis must be 0 (z), 1 (y) or 2 (x), got {axis!r}")
+    return int(axis) % 3
+
+
+def slice_view(volume, axis: int = 0, index: int | None = None) -> np.ndarray:
+    """One 2D slice of a 3D volume, as a new C-contiguous array.
+
+    Parameters
+    ----------
+    volume : array_like, shape ``(nz, ny, nx)`` or ``(nz, ny, nx, C)``
+        A shading volume (``C = 3``) or a scalar volume.
+    axis : {0, 1, 2}, optional
+        The axis held fixed: 0 gives a ``(ny, nx)`` image at a depth ``z``, 1 a ``(nz, nx)``
+        image, 2 a ``(nz, ny)`` image.
+    index : int, optional
+        Which slice; negative counts from the end; default the middle one (``n // 2``).
+
+    Returns
+    -------
+    ndarray
+        Shape ``(rows, cols)`` or ``(rows, cols, C)``, same dtype as ``volume``.
+    """
+    vol = _check_volume(volume)
+    axis = _check_axis(axis)
+    n = vol.shape[axis]
+    if index is None:
+        index = n // 2
+    if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not -n <= int(index) < n:
+        raise ValueError(f"index must be an int in [{-n}, {n}) for axis {axis} of a volume of shape {vol.shape}, got {index!r}")
+    return np.ascontiguousarray(np.take(vol, int(index), axis=axis))
+
+
+def slice_indices(n: int, count: int) -> np.ndarray:
+    """``min(count, n)`` distinct slice indices spread evenly over ``0 .. n - 1``, first and last included."""
+    count = min(int(count), int(n))
+    if count == 1:
+        return np.array([n // 2])
+    return np.floor(np.linspace(0.0, n - 1.0, count) + 0.5).astype(np.int64)
+
+
+def slice_grid(volume, axis: int = 0, count: int = 9, *, columns: int | None = None, gap: int = 1,
+               fill: float = 0.0) -> np.ndarray:
+    """A montage of evenly spaced slices of a volume, in reading order.
+
+    Parameters
+    ----------
+    volume : array_like, shape ``(nz, ny, nx)`` or ``(nz, ny, nx, C)``
+    axis : {0, 1, 2}, optional
+        The axis the slices cut (see :func:`slice_view`).
+    count : int, optional
+        How many slices, at most the number along ``axis``; they include the first and last.
+    columns : int, optional
+        Tiles per row; default ``ceil(sqrt(count))``.
+    gap : int, optional
+        Pixels of ``fill`` between tiles.
+    fill : float, optional
+        Value of the gaps and of the unused tiles in the last row.
+
+    Returns
+    -------
+    ndarray
+        ``(rows * h + (rows - 1) * gap, columns * w + (columns - 1) * gap[, C])``, same dtype
+        as ``volume``, where ``(h, w)`` is the shape of one slice.
+    """
+    vol = _check_volume(volume)
+    axis = _check_axis(axis)
+    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
+        raise ValueError(f"count must be an int >= 1, got {count!r}")
+    if isinstance(gap, bool) or not isinstance(gap, (int, np.integer)) or gap < 0:
+        raise ValueError(f"gap must be an int >= 0, got {gap!r}")
+    indices = slice_indices(vol.shape[axis], count)
+    count = len(indices)
+    if columns is None:
+        columns = math.ceil(math.sqrt(count))
+    if isinstance(columns, bool) or not isinstance(columns, (int, np.integer)) or columns < 1:
+        raise ValueError(f"columns must be an int >= 1, got {columns!r}")
+    columns = min(int(columns), count)
+    rows = math.ceil(count / columns)
+    tiles = [np.take(vol, int(i), axis=axis) for i in indices]
+    h, w = tiles[0].shape[:2]
+    out = np.full((rows * h + (rows - 1) * gap, columns * w + (columns - 1) * gap) + tiles[0].shape[2:],
+                  fill, dtype=vol.dtype)
+    for k, tile in enumerate(tiles):
+        r, c = divmod(k, columns)
+        out[r * (h + gap): r * (h + gap) + h, c * (w + gap): c * (w + gap) + w] = tile
+    return out
+
+
+def upscale_nearest(img, factor: int) -> np.ndarray:
+    """Enlarge an image by an integer factor, each pixel becoming a ``factor x factor`` block.
+
+    Parameters
+    ----------
+    img : array_like, shape ``(H, W)`` or ``(H, W, C)``
+    factor : int
+        At least 1.
+
+    Returns
+    -------
+    ndarray
+        ``(H * factor, W * factor[, C])``, same dtype.
+    """
+    arr = np.asarray(img)
+    if isinstance(factor, bool) or not isinstance(factor, (int, np.integer)) or factor < 1:
+        raise ValueError(f"factor must be an int >= 1, got {factor!r}")
+    if arr.ndim not in (2, 3):
+        raise ValueError(f"img must have shape (H, W) or (H, W, C), got {arr.shape}")
+    return np.ascontiguousarray(np.repeat(np.repeat(arr, int(factor), axis=0), int(factor), axis=1))
+
+
+def _as_rgb8(img, k: int) -> np.ndarray:
+    arr = to_uint8(img)
+    if arr.ndim == 2:
+        arr = np.repeat(arr[..., None], 3, axis=-1)
+    elif arr.ndim == 3 and arr.shape[-1] == 1:
+        arr = np.repeat(arr, 3, axis=-1)
+    elif arr.ndim == 3 and arr.shape[-1] == 4:
+        arr = arr[..., :3]
+    if arr.ndim != 3 or arr.shape[-1] != 3:
+        raise ValueError(f"images[{k}] must have shape (H, W), (H, W, 1), (H, W, 3) or (H, W, 4), got {np.shape(img)}")
+    return arr
+
+
+def side_by_side(images: Sequence, labels: Sequence[str] | None = None, gap: int = 4, *,
+                 background: int = 0, text_color: int = 255) -> np.ndarray:
+    """Place images in one row, top-aligned, with optional labels above them.
+
+    Parameters
+    ----------
+    images : sequence of array_like
+        Display images: ``uint8``, or floats in ``[0, 1]`` (tone-map HDR first). Grey images
+        become RGB; an alpha channel is dropped.
+    labels : sequence of str, optional
+        One per image, drawn with Pillow's default font in a strip above the row.
+    gap : int, optional
+        Pixels between images (and around the labels).
+    background, text_color : int, optional
+        Grey levels (0-255) of the background and of the label text.
+
+    Returns
+    -------
+    ndarray of uint8, shape ``(H, W, 3)``
+        ``W`` is the sum of the widths plus the gaps; ``H`` the tallest image plus the label
+        strip, if any.
+    """
+    images = list(images)
+    if not images:
+        raise ValueError("images must hold at least one image, got []")
+    if isinstance(gap, bool) or not isinstance(gap, (int, np.integer)) or gap < 0:
+        raise ValueError(f"gap must be an int >= 0, got {gap!r}")
+    if labels is not None:
+        labels = [str(label) for label in labels]
+        if len(labels) != len(images):
+            raise ValueError(f"labels must hold one label per image ({len(images)}), got {len(labels)}")
+    tiles = [_as_rgb8(img, k) for k, img in enumerate(images)]
+    height = max(t.shape[0] for t in tiles)
+    width = sum(t.shape[1] for t in tiles) + gap * (len(tiles) - 1)
+
+    strip = 0
+    font = None
+    if labels is not None:
+        from PIL import ImageFont
+
+        font = ImageFont.load_default()
+        text_h = max(_text_height(font, label) for label in labels)
+        strip = text_h + 2 * max(gap, 2)
+
+    out = np.full((strip + height, width, 3), background, dtype=np.uint8)
+    x = 0
+    for tile in tiles:
+        out[strip: strip + tile.shape[0], x: x + tile.shape[1]] = tile
+        x += tile.shape[1] + gap
+
+    if labels is not None:
+        from PIL import Image, ImageDraw
+
+        canvas = Image.fromarray(out)  # (H, W, 3) uint8 is RGB
+        draw = ImageDraw.Draw(canvas)
+        x = 0
+        for tile, label in zip(tiles, labels):
+            draw.text((x + 1, max(gap, 2)), label, fill=(text_color,) * 3, font=font)
+            x += tile.shape[1] + gap
+        out = np.asarray(canvas, dtype=np.uint8).copy()
+    return out
+
+
+def _text_height(font, text: str) -> int:
+    left, top, right, bottom = font.getbbox(text or " ")
+    return max(int(bottom), 1)
+

@@ -1,0 +1,436 @@
+"""OpenEXR files of shading results: exact float32 round trips with the scene's metadata.
+
+Layout (see ``docs/exr-layout.md`` for the measurements behind it):
+
+* **2D** results: one single-part scanline file. The combined shading is the default layer
+  (channels ``R``, ``G``, ``B``); each light's hard shading is a layer of its own
+  (``light000.R``, ``light000.G``, ``light000.B``, ...). Row 0 of the array (``y = 0``) is the
+  top scanline.
+* **3D** results: a multi-part file with one part per z-slice, named ``slice0000``,
+  ``slice0001``, ... in increasing ``z``; each part holds the same channels as a 2D file for
+  its ``(ny, nx)`` slice, and the integer attribute ``warpmas_slice``.
+
+Every part carries the metadata as header attributes named ``warpmas_*``: ints and strings as
+they are, the shape as a V2i/V3i, the origin as a V2d/V3d (exact doubles), and the voxel size and
+the light lists as JSON strings (a plain float attribute would be stored as float32).
+
+The OpenEXR 3.5 bindings write non-contiguous arrays wrong and modify header dicts in place,
+so every array passed to them is made C-contiguous and every part gets a fresh header dict.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import OpenEXR
+
+from .atomic import as_path, atomic_path
+
+#: Compression names accepted by :func:`write_exr`, lower case, and their OpenEXR constants.
+COMPRESSIONS = {
+    "none": OpenEXR.NO_COMPRESSION,
+    "rle": OpenEXR.RLE_COMPRESSION,
+    "zips": OpenEXR.ZIPS_COMPRESSION,
+    "zip": OpenEXR.ZIP_COMPRESSION,
+    "piz": OpenEXR.PIZ_COMPRESSION,
+    "pxr24": OpenEXR.PXR24_COMPRESSION,
+    "b44": OpenEXR.B44_COMPRESSION,
+    "b44a": OpenEXR.B44A_COMPRESSION,
+    "dwaa": OpenEXR.DWAA_COMPRESSION,
+    "dwab": OpenEXR.DWAB_COMPRESSION,
+    "zstd": OpenEXR.ZSTD_COMPRESSION,
+    "htj2k256": OpenEXR.HTJ2K256_COMPRESSION,
+    "htj2k32": OpenEXR.HTJ2K32_COMPRESSION,
+}
+
+#: Compressions that give back exactly the values written (float32 and float16 alike).
+#: ``pxr24`` rounds float32 to 24 bits; ``b44``/``b44a`` are lossy on half; ``dwaa``/``dwab``
+#: are perceptual. ``zstd`` needs OpenEXR 3.5 or newer to read, ``htj2k*`` 3.4 or newer.
+LOSSLESS = ("none", "rle", "zips", "zip", "piz", "zstd", "htj2k256", "htj2k32")
+
+#: Largest finite float16; ``half=True`` clamps to ``[-HALF_MAX, HALF_MAX]``.
+HALF_MAX = 65504.0
+
+PREFIX = "warpmas_"
+SLICE_PART = re.compile(r"^slice(\d+)$")
+LIGHT_LAYER = re.compile(r"^light(\d+)$")
+_JSON_KEYS = ("voxel_size", "light_positions", "light_colors", "light_intensities", "light_falloffs")
+
+
+@dataclass
+class ExrData:
+    """What :func:`read_exr` returns.
+
+    Attributes
+    ----------
+    shading : ndarray of float32, shape ``grid + (3,)``
+        The combined shading.
+    per_light : ndarray of float32, shape ``(n_lights,) + grid + (3,)``, or None
+        Each light's hard shading, when the file has ``lightNNN`` layers.
+    metadata : dict
+        ``version``, ``shape``, ``ndim``, ``method``, ``combine``, ``samples``, ``voxel_size``,
+        ``origin``, ``name``, ``n_lights``, ``light_positions``, ``light_colors``,
+        ``light_intensities``, ``light_falloffs``, ``layout`` (``"single"`` or ``"slices"``),
+        plus ``compression`` and ``half`` as found in the file. Files not written by warp-mas
+        give only the last three (and ``layout``).
+    """
+
+    shading: np.ndarray
+    per_light: np.ndarray | None
+    metadata: dict = field(default_factory=dict)
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """Grid shape without the RGB axis: ``(ny, nx)`` or ``(nz, ny, nx)``."""
+        return tuple(self.shading.shape[:-1])
+
+    @property
+    def ndim(self) -> int:
+        return self.shading.ndim - 1
+
+    @property
+    def lights(self) -> list:
+        """The file's lights as :class:`warp_mas.scene.PointLight` objects (empty if unknown)."""
+        from ..scene import PointLight
+
+        m = self.metadata
+        keys = ("light_positions", "light_colors", "light_intensities", "light_falloffs")
+        if not all(k in m for k in keys):
+            return []
+        return [PointLight(position=p, color=c, intensity=i, falloff=f)
+                for p, c, i, f in zip(*(m[k] for k in keys))]
+
+
+# --------------------------------------------------------------------------------------------
+# Validation: everything is checked, and every array prepared, before a file is touched.
+
+
+def _check_flag(value, argument: str) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{argument} must be True or False, got {value!r}")
+    return bool(value)
+
+
+def _finite_floats(values, argument: str) -> list[float]:
+    try:
+        out = [float(v) for v in values]
+    except (TypeError, ValueError):
+        raise ValueError(f"{argument} must be a sequence of numbers, got {values!r}") from None
+    if not all(math.isfinite(v) for v in out):
+        raise ValueError(f"{argument} must be finite, got {values!r}")
+    return out
+
+
+def _shading_array(result) -> np.ndarray:
+    shading = getattr(result, "shading", None)
+    if shading is None:
+        raise TypeError(f"result must be a warp_mas Result with a shading array, got {type(result).__name__}")
+    shading = np.asarray(shading)
+    if not (np.issubdtype(shading.dtype, np.floating) or np.issubdtype(shading.dtype, np.integer)):
+        raise ValueError(f"result.shading must be a float array, got dtype {shading.dtype}")
+    if shading.ndim not in (3, 4) or shading.shape[-1] != 3 or min(shading.shape[:-1]) < 1:
+        raise ValueError(f"result.shading must have shape (ny, nx, 3) or (nz, ny, nx, 3), got {shading.shape}")
+    return np.ascontiguousarray(shading, dtype=np.float32)
+
+
+def _per_light_array(result, shape: tuple[int, ...]) -> np.ndarray:
+    per_light = getattr(result, "per_light", None)
+    if per_light is None:
+        raise ValueError("result.per_light is None; pass per_light=False to write only the combined shading")
+    per_light = np.asarray(per_light)
+    if not (np.issubdtype(per_light.dtype, np.floating) or np.issubdtype(per_light.dtype, np.integer)):
+        raise ValueError(f"result.per_light must be a float array, got dtype {per_light.dtype}")
+    if per_light.ndim != len(shape) + 1 or per_light.shape[1:] != shape or per_light.shape[0] < 1:
+        raise ValueError(f"result.per_light must have shape (n_lights,) + {shape} with n_lights >= 1, "
+                         f"got {per_light.shape}")
+    return np.ascontiguousarray(per_light, dtype=np.float32)
+
+
+def _metadata(result, grid: tuple[int, ...], n_layers: int | None) -> dict:
+    """The metadata of ``result``, as plain Python values (validated)."""
+    from .. import __version__
+
+    ndim = len(grid)
+    meta = {"version": str(__version__), "shape": tuple(int(n) for n in grid), "ndim": ndim}
+    for key in ("method", "combine", "name"):
+        value = getattr(result, key, None)
+        if not isinstance(value, str):
+            raise TypeError(f"result.{key} must be a str, got {value!r}")
+        meta[key] = value
+    samples = getattr(result, "samples", 1)
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
+        raise ValueError(f"result.samples must be an int >= 1, got {samples!r}")
+    meta["samples"] = int(samples)
+    voxel_size = getattr(result, "voxel_size", 1.0)
+    if isinstance(voxel_size, bool) or not isinstance(voxel_size, (int, float, np.integer, np.floating)) \
+            or not (math.isfinite(float(voxel_size)) and float(voxel_size) > 0):
+        raise ValueError(f"result.voxel_size must be a finite number > 0, got {voxel_size!r}")
+    meta["voxel_size"] = float(voxel_size)
+    origin = tuple(getattr(result, "origin", ()) or ())
+    if len(origin) not in (0, ndim):
+        raise ValueError(f"result.origin must have {ndim} components (or none), got {origin!r}")
+    meta["origin"] = tuple(_finite_floats(origin, "result.origin")) if origin else (0.0,) * ndim
+
+    lights = list(getattr(result, "lights", None) or [])
+    if n_layers is not None and len(lights) != n_layers:
+        raise ValueError(f"result.lights has {len(lights)} lights but result.per_light has {n_layers} layers")
+    positions, colors, intensities, falloffs = [], [], [], []
+    for k, light in enumerate(lights):
+        position = _finite_floats(getattr(light, "position", ()), f"result.lights[{k}].position")
+        if len(position) != ndim:
+            raise ValueError(f"result.lights[{k}].position must have {ndim} components, got {light.position!r}")
+        color = _finite_floats(getattr(light, "color", ()), f"result.lights[{k}].color")
+        if len(color) != 3:
+            raise ValueError(f"result.lights[{k}].color must have 3 components, got {light.color!r}")
+        positions.append(position)
+        colors.append(color)
+        intensities.append(_finite_floats([getattr(light, "intensity", 1.0)], f"result.lights[{k}].intensity")[0])
+        falloffs.append(str(getattr(light, "falloff", "none")))
+    meta.update(n_lights=len(lights), light_positions=positions, light_colors=colors,
+                light_intensities=intensities, light_falloffs=falloffs)
+    return meta
+
+
+def _header_attributes(meta: dict) -> dict:
+    """Metadata as OpenEXR header attributes, in the types the bindings write exactly."""
+    attrs = {}
+    for key, value in meta.items():
+        name = PREFIX + key
+        if key == "shape":
+            attrs[name] = np.array(value, dtype=np.int32)  # V2i / V3i
+        elif key == "origin":
+            attrs[name] = np.array(value, dtype=np.float64)  # V2d / V3d
+        elif key in _JSON_KEYS:
+            attrs[name] = json.dumps(value)
+        elif isinstance(value, (int, str)):
+            attrs[name] = value
+        else:  # pragma: no cover - guarded by _metadata
+            raise TypeError(f"no header attribute type for {key}={value!r}")
+    return attrs
+
+
+def _pixels(array: np.ndarray, half: bool) -> np.ndarray:
+    """A C-contiguous float32 array, or float16 clamped to +-HALF_MAX (NaN stays NaN)."""
+    if half:
+        return np.ascontiguousarray(np.clip(array, -HALF_MAX, HALF_MAX).astype(np.float16))
+    return np.ascontiguousarray(array, dtype=np.float32)
+
+
+def _channels(shading: np.ndarray, per_light: np.ndarray | None, half: bool) -> dict:
+    channels = {"RGB": _pixels(shading, half)}
+    if per_light is not None:
+        width = max(3, len(str(per_light.shape[0] - 1)))
+        for k in range(per_light.shape[0]):
+            channels[f"light{k:0{width}d}"] = _pixels(per_light[k], half)
+    return channels
+
+
+def _part_header(attrs: dict, compression: str, extra: dict | None = None) -> dict:
+    header = {"compression": COMPRESSIONS[compression], "type": OpenEXR.scanlineimage}
+    header.update(attrs)
+    header.update(extra or {})
+    return header
+
+
+def write_exr(path, result, *, per_light: bool = True, half: bool = False, compression: str = "zip") -> Path:
+    """Write a shading result to an OpenEXR file, atomically.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Ends in ``.exr``; its folder is created if missing.
+    result : warp_mas.result.Result
+        A 2D or 3D result; only ``shading``, ``per_light`` and the metadata fields are used.
+    per_light : bool, optional
+        Also write each light's hard shading as a layer ``lightNNN``.
+    half : bool, optional
+        Store float16 (values clamped to ``+-65504`` instead of overflowing to inf) instead of
+        float32. Half is about 2x smaller and loses precision.
+    compression : str, optional
+        One of :data:`COMPRESSIONS`; the default ``"zip"`` is lossless and readable everywhere.
+        Only the names in :data:`LOSSLESS` round-trip exactly.
+
+    Returns
+    -------
+    pathlib.Path
+        The file written.
+
+    Raises
+    ------
+    ValueError, TypeError
+        For an invalid argument (naming it and its value), before anything is written.
+    """
+    path = as_path(path)
+    if path.suffix.lower() != ".exr":
+        raise ValueError(f"path must end in .exr, got {str(path)!r}")
+    if not isinstance(compression, str) or compression.lower() not in COMPRESSIONS:
+        raise ValueError(f"compression must be one of {tuple(COMPRESSIONS)}, got {compression!r}")
+    compression = compression.lower()
+    per_light = _check_flag(per_light, "per_light")
+    half = _check_flag(half, "half")
+
+    shading = _shading_array(result)
+    grid = shading.shape[:-1]
+    layers = _per_light_array(result, shading.shape) if per_light else None
+    meta = _metadata(result, grid, None if layers is None else layers.shape[0])
+
+    if len(grid) == 2:
+        meta["layout"] = "single"
+        attrs = _header_attributes(meta)
+        exr = OpenEXR.File(_part_header(attrs, compression), _channels(shading, layers, half))
+    else:
+        meta["layout"] = "slices"
+        attrs = _header_attributes(meta)
+        width = max(4, len(str(grid[0] - 1)))
+        parts = []
+        for z in range(grid[0]):
+            channels = _channels(shading[z], None if layers is None else layers[:, z], half)
+            header = _part_header(attrs, compression, {PREFIX + "slice": z})
+            parts.append(OpenEXR.Part(header, channels, f"slice{z:0{width}d}"))
+        exr = OpenEXR.File(parts)
+
+    with atomic_path(path) as temp:
+        exr.write(str(temp))
+    return path
+
+
+def write_image_exr(path, image, *, attributes: dict | None = None, compression: str = "zip") -> Path:
+    """Write one linear HDR RGB image ``(h, w, 3)`` (a camera view) as float32 EXR, atomically.
+
+    ``attributes`` are extra string/int header attributes, stored with the ``warpmas_`` prefix.
+    """
+    path = as_path(path)
+    if path.suffix.lower() != ".exr":
+        raise ValueError(f"path must end in .exr, got {str(path)!r}")
+    if not isinstance(compression, str) or compression.lower() not in COMPRESSIONS:
+        raise ValueError(f"compression must be one of {tuple(COMPRESSIONS)}, got {compression!r}")
+    image = np.asarray(image)
+    if image.ndim != 3 or image.shape[-1] != 3 or min(image.shape[:2]) < 1:
+        raise ValueError(f"image must have shape (h, w, 3), got {image.shape}")
+    from .. import __version__
+
+    extra = {PREFIX + "version": __version__, PREFIX + "kind": "view"}
+    for key, value in (attributes or {}).items():
+        if not isinstance(value, (str, int)) or isinstance(value, bool):
+            raise TypeError(f"attributes[{key!r}] must be a str or int, got {value!r}")
+        extra[PREFIX + key] = value
+    exr = OpenEXR.File(_part_header({}, compression.lower(), extra), {"RGB": _pixels(image, False)})
+    with atomic_path(path) as temp:
+        exr.write(str(temp))
+    return path
+
+
+# --------------------------------------------------------------------------------------------
+# Reading
+
+
+def _parse_attributes(header: dict) -> dict:
+    meta = {}
+    for name, value in header.items():
+        if not name.startswith(PREFIX):
+            continue
+        key = name[len(PREFIX):]
+        if key == "slice":
+            continue
+        if key in _JSON_KEYS and isinstance(value, str):
+            value = json.loads(value)
+            if key in ("light_positions", "light_colors"):
+                value = [tuple(float(v) for v in item) for item in value]
+            elif key == "light_intensities":
+                value = [float(v) for v in value]
+            elif key == "voxel_size":
+                value = float(value)
+        elif key == "shape":
+            value = tuple(int(v) for v in np.asarray(value).ravel())
+        elif key == "origin":
+            value = tuple(float(v) for v in np.asarray(value).ravel())
+        meta[key] = value
+    return meta
+
+
+def _compression_name(header: dict) -> str | None:
+    value = header.get("compression")
+    for name, constant in COMPRESSIONS.items():
+        if value == constant:
+            return name
+    return None if value is None else str(value)
+
+
+def _layers(channels: dict, where: str) -> tuple[np.ndarray, list[np.ndarray], bool]:
+    """The ``RGB`` pixels and the ``lightNNN`` layers (in index order) of one part."""
+    if "RGB" in channels:
+        rgb = channels["RGB"].pixels
+    elif "RGBA" in channels:
+        rgb = channels["RGBA"].pixels[..., :3]
+    else:
+        raise ValueError(f"{where} has no R, G, B channels (channels: {sorted(channels)})")
+    half = rgb.dtype == np.float16
+    lights = sorted((int(m.group(1)), key) for key in channels if (m := LIGHT_LAYER.match(key)))
+    layers = []
+    for _, key in lights:
+        pixels = channels[key].pixels
+        if pixels.ndim != 3 or pixels.shape[-1] < 3:
+            raise ValueError(f"{where} layer {key!r} is not an RGB layer (shape {pixels.shape})")
+        layers.append(np.asarray(pixels[..., :3], dtype=np.float32))
+    return np.asarray(rgb, dtype=np.float32), layers, half
+
+
+def read_exr(path) -> ExrData:
+    """Read a file written by :func:`write_exr` (or any RGB EXR) back into arrays.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        An OpenEXR file. A file whose parts are all named ``sliceNNNN`` (or whose metadata says
+        ``ndim = 3``) is read as a volume, parts ordered by slice index.
+
+    Returns
+    -------
+    ExrData
+        float32 arrays (half files are widened) and the metadata.
+    """
+    path = as_path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no such EXR file: {str(path)!r}")
+    exr = OpenEXR.File(str(path))
+    parts = list(exr.parts)
+    first = parts[0].header
+    meta = _parse_attributes(first)
+
+    names = [p.header.get("name", "") for p in parts]
+    sliced = meta.get("ndim") == 3 or (len(parts) > 1 and all(SLICE_PART.match(n or "") for n in names))
+    if sliced:
+        def slice_index(k):
+            header = parts[k].header
+            if PREFIX + "slice" in header:
+                return int(header[PREFIX + "slice"])
+            return int(SLICE_PART.match(names[k]).group(1))
+
+        order = sorted(range(len(parts)), key=slice_index)
+        read = [_layers(parts[k].channels, f"{path} part {names[k]!r}") for k in order]
+        shading = np.ascontiguousarray(np.stack([r[0] for r in read]))
+        counts = {len(r[1]) for r in read}
+        if len(counts) != 1:
+            raise ValueError(f"{path}: the slices hold different numbers of light layers {sorted(counts)}")
+        n = counts.pop()
+        per_light = np.ascontiguousarray(np.stack([np.stack(r[1]) for r in read], axis=1)) if n else None
+        half = read[0][2]
+        meta.setdefault("layout", "slices")
+    else:
+        if len(parts) > 1:
+            raise ValueError(f"{path} has {len(parts)} parts that are not named slice0000, slice0001, ...; "
+                             f"cannot tell which holds the shading")
+        rgb, layers, half = _layers(parts[0].channels, str(path))
+        shading = np.ascontiguousarray(rgb)
+        per_light = np.ascontiguousarray(np.stack(layers)) if layers else None
+        meta.setdefault("layout", "single")
+    meta["compression"] = _compression_name(first)
+    meta["half"] = bool(half)
+    if "shape" in meta and tuple(meta["shape"]) != shading.shape[:-1]:
+        raise ValueError(f"{path}: metadata says shape {meta['shape']} but the pixels have shape {shading.shape[:-1]}")
+    return ExrData(shading=shading, per_light=per_light, metadata=meta)
