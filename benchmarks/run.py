@@ -25,7 +25,9 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import warp as wp  # noqa: E402
 
-wp.config.quiet = True
+from warp_mas.quiet import quiet_warp  # noqa: E402
+
+quiet_warp()
 
 import warp_mas as wm  # noqa: E402
 from warp_mas.numpy_baseline import bresenham_blackboard  # noqa: E402

@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 import warp as wp
 
-wp.config.quiet = True
+from warp_mas.quiet import quiet_warp  # noqa: E402
+
+quiet_warp()
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 DEVICE = "cpu"

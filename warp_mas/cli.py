@@ -245,16 +245,12 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _quiet_warp():
-    import warp as wp
-
-    wp.config.quiet = True
-
-
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        _quiet_warp()
+        from .quiet import quiet_warp
+
+        quiet_warp()
         if not Path(args.scene).is_file():
             raise CommandError(f"scene file {args.scene!r} does not exist")
         args.func(args)

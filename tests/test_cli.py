@@ -1,0 +1,90 @@
+"""The command line: every paper scene renders; errors are one line, exit 2, no files left."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from warp_mas.cli import main
+from warp_mas.io import read_exr
+
+SCENES = Path(__file__).resolve().parent.parent / "scenes"
+PAPER_SCENES = sorted(SCENES.glob("paper_fig*.toml"))
+
+
+def test_paper_scenes_are_bundled():
+    names = {p.name.split("_")[1] for p in PAPER_SCENES}
+    assert {"fig08", "fig12", "fig13", "fig14", "fig16", "fig17"} <= names
+    assert len([p for p in PAPER_SCENES if p.name.startswith("paper_fig18")]) >= 4
+
+
+@pytest.mark.parametrize("scene", PAPER_SCENES, ids=lambda p: p.stem)
+def test_render_every_paper_scene(scene, tmp_path, capsys):
+    assert main(["render", str(scene), "-o", str(tmp_path), "--device", "cpu"]) == 0
+    out = capsys.readouterr().out
+    exr, png = tmp_path / f"{scene.stem}.exr", tmp_path / f"{scene.stem}.png"
+    assert exr.is_file() and png.is_file()
+    assert str(exr) in out and "ray steps" in out and "done in" in out
+    data = read_exr(exr)
+    assert data.shading.dtype == np.float32 and np.isfinite(data.shading).all()
+    assert data.shading.max() > 0, "a paper scene rendered black"
+    assert data.metadata["method"] in ("bresenham", "exact")
+
+
+@pytest.mark.parametrize("scene", ["paper_fig12_opaque.toml", "paper_fig13_semiopaque.toml"])
+def test_compare(scene, tmp_path):
+    from PIL import Image
+
+    assert main(["compare", str(SCENES / scene), "-o", str(tmp_path), "--device", "cpu"]) == 0
+    image = Image.open(tmp_path / scene.replace(".toml", "_compare.png"))
+    assert image.width > 2 * image.height  # three panels side by side
+
+
+def test_exact_method_from_the_command_line(tmp_path):
+    assert main(["render", str(SCENES / "paper_fig08_rays16.toml"), "-o", str(tmp_path), "--method", "exact",
+                 "--samples", "4", "--device", "cpu"]) == 0
+    assert read_exr(tmp_path / "paper_fig08_rays16.exr").metadata["samples"] == 4
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "warp_mas.cli", *args], capture_output=True, text=True, timeout=120)
+
+
+def test_bad_scene_is_one_line_no_traceback_no_files(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[grid]\nshape = [8, 8]\n[[lights]]\nposition = [20.0, 1.0]\n')
+    out = tmp_path / "out"
+    proc = run_cli("render", str(bad), "-o", str(out))
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    lines = [l for l in proc.stderr.splitlines() if l.startswith("warp-mas")]
+    assert len(lines) == 1 and "bad.toml" in lines[0] and "lights[0]" in lines[0]
+    assert not out.exists()
+
+
+def test_missing_scene_and_bad_options(tmp_path, capsys):
+    assert main(["render", str(tmp_path / "nope.toml"), "-o", str(tmp_path / "o")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert main(["render", str(SCENES / "paper_fig08_rays16.toml"), "-o", str(tmp_path / "o"),
+                 "--samples", "3"]) == 2  # samples with bresenham
+    assert "samples" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+    a_file = tmp_path / "file"
+    a_file.write_text("x")
+    assert main(["render", str(SCENES / "paper_fig08_rays16.toml"), "-o", str(a_file)]) == 2
+    assert main(["compare", str(SCENES / "room3d_bulbs.toml"), "-o", str(tmp_path / "c")]) == 2
+    assert "2D" in capsys.readouterr().err
+
+
+def test_failure_while_writing_leaves_nothing(tmp_path, monkeypatch):
+    import warp_mas.io.preview as preview
+
+    def broken(*args, **kwargs):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(preview, "write_png", broken)
+    out = tmp_path / "out"
+    assert main(["render", str(SCENES / "paper_fig08_rays16.toml"), "-o", str(out), "--device", "cpu"]) == 2
+    assert not out.exists()
