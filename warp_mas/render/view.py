@@ -1,0 +1,456 @@
+"""Camera views of 3D scenes: a ray-marching kernel over the absorption grid and its shading.
+
+One thread per pixel. The camera ray is clipped to the box of cells that absorb anything, then
+walked cell by cell with an exact Amanatides-Woo DDA, so every cell gets the exact length ``l``
+of the ray inside it. Per cell, by its absorption ``a`` (RGB, per cell length):
+
+* empty (``a == 0`` in every channel): transparent, skipped;
+* a *surface* (``min(a) >= opaque_threshold``, default 1: exactly the convention's opaque
+  cells): the march stops there. The surface reflects the light arriving at it, which is the
+  propagated shading of the cell *in front of the hit face* (the cell the ray came from): an
+  opaque cell's own shading is 0 under both propagation methods, because the cell absorbs its
+  own light. Where the hit face lies on the grid boundary (no cell in front) the hit cell's own
+  shading is used. Surface radiance is ``shading * max(0, n . l) + ambient * level``: a white
+  diffuse surface whose shadows come from the propagated shading, with ``n`` the face normal
+  and ``l`` the unit direction from the hit point to the mean of the light positions, plus a
+  constant, unshadowed fill light: ``level`` is the mean shading (RGB) of the cells that are not
+  surfaces, so the fill follows the scene's light units and faces in shadow stay readable.
+* *semi-opaque* (anything else): an absorbing, lit medium. Extinction per channel
+  ``sigma = -ln(1 - a)`` (a huge finite value for a channel with ``a = 1``), segment
+  transmittance ``T_seg = exp(-sigma * l)``. Its scattering is grey: ``sigma_s = albedo *
+  min_c(sigma_c)`` (the rest absorbs), so the medium glows in its own transmitted colour and a
+  grey medium has single-scattering albedo ``albedo``. The segment adds the exact
+  emission-absorption integral for a constant source,
+  ``T_path * shading * (sigma_s / sigma) * (1 - T_seg)``, then ``T_path *= T_seg``.
+  ``albedo = 0`` makes a pure filter (the background or surface behind is only multiplied by
+  the transmittance).
+
+The pixel is ``exposure * (scene radiance) + T_path * background``: the background (a sky
+gradient, or a flat colour) is composited as given behind what the ray crossed, so a ray that
+crosses nothing shows exactly the background colour. The march stops early once every channel
+of ``T_path`` is below ``1e-6``. The output is linear HDR (no tone mapping).
+
+The kernel has a single code path for every device.
+"""
+
+from __future__ import annotations
+
+from numbers import Real
+
+import numpy as np
+import warp as wp
+
+from ..result import Result
+from ..scene import Scene
+from .camera import Camera
+
+wp.set_module_options({"enable_backward": False})
+
+#: Extinction standing for a channel with ``a = 1`` (``exp(-1e30 * l)`` is 0 for any ``l``
+#: above 1e-28, and a zero-length crossing adds 0, not ``inf * 0``).
+OPAQUE_EXTINCTION = wp.constant(1.0e30)
+#: The march stops when every channel of the path transmittance is below this.
+MIN_TRANSMITTANCE = wp.constant(1.0e-6)
+BIG = wp.constant(1.0e30)
+
+#: Linear RGB colours of the default sky gradient along the camera's ``up``.
+SKY_ZENITH = (0.25, 0.45, 0.85)
+SKY_HORIZON = (0.80, 0.85, 0.95)
+SKY_GROUND = (0.30, 0.28, 0.26)
+
+BACKGROUND_FLAT = 0
+BACKGROUND_SKY = 1
+
+
+@wp.func
+def background_color(d: wp.vec3, mode: int, flat: wp.vec3, up: wp.vec3, zenith: wp.vec3, horizon: wp.vec3,
+                     ground: wp.vec3) -> wp.vec3:
+    """Flat colour, or a sky gradient on the ray's component along ``up``: horizon to zenith
+    above, horizon to ground (reached at 20 degrees below the horizon) underneath."""
+    if mode == BACKGROUND_FLAT:
+        return flat
+    s = wp.dot(d, up)
+    if s >= 0.0:
+        return wp.lerp(horizon, zenith, s)
+    return wp.lerp(horizon, ground, wp.min(-3.0 * s, 1.0))
+
+
+@wp.func
+def ray_box(o: wp.vec3, d: wp.vec3, lo: wp.vec3, hi: wp.vec3) -> wp.vec3:
+    """Part ``[t0, t1]`` of the ray ``o + t d``, ``t >= 0``, inside the box ``[lo, hi]``, and the
+    axis through whose face it enters (``-1`` when ``o`` is inside): ``(t0, t1, axis)``;
+    ``t0 > t1`` when the ray misses."""
+    t0 = float(0.0)
+    t1 = float(BIG)
+    axis = float(-1.0)
+    for i in range(3):
+        if d[i] != 0.0:
+            a = (lo[i] - o[i]) / d[i]
+            b = (hi[i] - o[i]) / d[i]
+            near = wp.min(a, b)
+            if near > t0:
+                t0 = near
+                axis = float(i)
+            t1 = wp.min(t1, wp.max(a, b))
+        elif o[i] < lo[i] or o[i] > hi[i]:
+            t0 = 2.0 * BIG
+    return wp.vec3(t0, t1, axis)
+
+
+@wp.func
+def axis_setup(p: float, d: float, cell: int, t: float) -> wp.vec3:
+    """Per axis of the DDA: ``(step, t of the next boundary crossing, t between crossings)``."""
+    if d > 0.0:
+        return wp.vec3(1.0, t + (float(cell + 1) - p) / d, 1.0 / d)
+    if d < 0.0:
+        return wp.vec3(-1.0, t + (float(cell) - p) / d, -1.0 / d)
+    return wp.vec3(0.0, BIG, BIG)
+
+
+@wp.func
+def extinction(a: float) -> float:
+    if a >= 1.0:
+        return OPAQUE_EXTINCTION
+    return -wp.log(1.0 - a)
+
+
+@wp.func
+def scatter_ratio(sigma_s: float, sigma: float) -> float:
+    if sigma > 0.0:
+        return sigma_s / sigma
+    return 0.0
+
+
+@wp.func
+def inside(c0: int, c1: int, c2: int, shape: wp.vec3i) -> bool:
+    return c0 >= 0 and c1 >= 0 and c2 >= 0 and c0 < shape[0] and c1 < shape[1] and c2 < shape[2]
+
+
+@wp.kernel
+def render_view_kernel(
+    absorption: wp.array3d(dtype=wp.vec3),
+    shading: wp.array3d(dtype=wp.vec3),
+    box_lo: wp.vec3i,
+    box_hi: wp.vec3i,
+    eye: wp.vec3,
+    forward: wp.vec3,
+    right: wp.vec3,
+    up: wp.vec3,
+    tan_half: float,
+    aspect: float,
+    light: wp.vec3,
+    opaque_threshold: float,
+    ambient: wp.vec3,
+    albedo: float,
+    exposure: float,
+    bg_mode: int,
+    bg_flat: wp.vec3,
+    sky_zenith: wp.vec3,
+    sky_horizon: wp.vec3,
+    sky_ground: wp.vec3,
+    image: wp.array2d(dtype=wp.vec3),
+):
+    row, col = wp.tid()
+    h = image.shape[0]
+    w = image.shape[1]
+    sx = (2.0 * (float(col) + 0.5) / float(w) - 1.0) * tan_half * aspect
+    sy = (1.0 - 2.0 * (float(row) + 0.5) / float(h)) * tan_half
+    d = wp.normalize(forward + sx * right + sy * up)
+    bg = background_color(d, bg_mode, bg_flat, up, sky_zenith, sky_horizon, sky_ground)
+
+    radiance = wp.vec3(0.0)
+    trans = wp.vec3(1.0)
+    shape = wp.vec3i(absorption.shape[0], absorption.shape[1], absorption.shape[2])
+
+    if box_hi[0] > box_lo[0] and box_hi[1] > box_lo[1] and box_hi[2] > box_lo[2]:
+        lo = wp.vec3(float(box_lo[0]), float(box_lo[1]), float(box_lo[2]))
+        hi = wp.vec3(float(box_hi[0]), float(box_hi[1]), float(box_hi[2]))
+        span = ray_box(eye, d, lo, hi)
+        t = span[0]
+        t_exit = span[1]
+        if t < t_exit:
+            hit_axis = int(span[2])
+            p = eye + d * t
+            c0 = wp.clamp(int(wp.floor(p[0])), box_lo[0], box_hi[0] - 1)
+            c1 = wp.clamp(int(wp.floor(p[1])), box_lo[1], box_hi[1] - 1)
+            c2 = wp.clamp(int(wp.floor(p[2])), box_lo[2], box_hi[2] - 1)
+            s0 = axis_setup(p[0], d[0], c0, t)
+            s1 = axis_setup(p[1], d[1], c1, t)
+            s2 = axis_setup(p[2], d[2], c2, t)
+            step0 = int(s0[0])
+            step1 = int(s1[0])
+            step2 = int(s2[0])
+            tm0 = s0[1]
+            tm1 = s1[1]
+            tm2 = s2[1]
+            n_steps = (box_hi[0] - box_lo[0]) + (box_hi[1] - box_lo[1]) + (box_hi[2] - box_lo[2])
+            for _it in range(n_steps):
+                t_next = wp.min(wp.min(tm0, tm1), wp.min(tm2, t_exit))
+                a = absorption[c0, c1, c2]
+                if wp.max(wp.max(a[0], a[1]), a[2]) > 0.0:
+                    if wp.min(wp.min(a[0], a[1]), a[2]) >= opaque_threshold:
+                        # Surface: the light arriving at the hit face, times a diffuse term.
+                        n = -d
+                        f0 = c0
+                        f1 = c1
+                        f2 = c2
+                        if hit_axis == 0:
+                            n = wp.vec3(-float(step0), 0.0, 0.0)
+                            f0 = c0 - step0
+                        elif hit_axis == 1:
+                            n = wp.vec3(0.0, -float(step1), 0.0)
+                            f1 = c1 - step1
+                        elif hit_axis == 2:
+                            n = wp.vec3(0.0, 0.0, -float(step2))
+                            f2 = c2 - step2
+                        s = shading[c0, c1, c2]
+                        if inside(f0, f1, f2, shape):
+                            s = shading[f0, f1, f2]
+                        hit = eye + d * t
+                        to_light = light - hit
+                        ndl = float(0.0)
+                        if wp.length(to_light) > 0.0:
+                            ndl = wp.max(wp.dot(n, wp.normalize(to_light)), 0.0)
+                        radiance += wp.cw_mul(trans, s * ndl + ambient)
+                        trans = wp.vec3(0.0)
+                        break
+                    # Semi-opaque medium: exact emission-absorption over the segment.
+                    seg = wp.max(t_next - t, 0.0)
+                    sg = wp.vec3(extinction(a[0]), extinction(a[1]), extinction(a[2]))
+                    sigma_s = albedo * wp.min(wp.min(sg[0], sg[1]), sg[2])
+                    t_seg = wp.vec3(wp.exp(-sg[0] * seg), wp.exp(-sg[1] * seg), wp.exp(-sg[2] * seg))
+                    ratio = wp.vec3(scatter_ratio(sigma_s, sg[0]), scatter_ratio(sigma_s, sg[1]),
+                                    scatter_ratio(sigma_s, sg[2]))
+                    emit = wp.cw_mul(wp.cw_mul(shading[c0, c1, c2], ratio), wp.vec3(1.0) - t_seg)
+                    radiance += wp.cw_mul(trans, emit)
+                    trans = wp.cw_mul(trans, t_seg)
+                    if wp.max(wp.max(trans[0], trans[1]), trans[2]) < MIN_TRANSMITTANCE:
+                        break
+                if t_next >= t_exit:
+                    break
+                # Step into the next cell across the nearest boundary.
+                t = t_next
+                if tm0 <= tm1 and tm0 <= tm2:
+                    c0 += step0
+                    tm0 += s0[2]
+                    hit_axis = 0
+                elif tm1 <= tm2:
+                    c1 += step1
+                    tm1 += s1[2]
+                    hit_axis = 1
+                else:
+                    c2 += step2
+                    tm2 += s2[2]
+                    hit_axis = 2
+                if c0 < box_lo[0] or c0 >= box_hi[0] or c1 < box_lo[1] or c1 >= box_hi[1] or c2 < box_lo[2] \
+                        or c2 >= box_hi[2]:
+                    break
+
+    image[row, col] = radiance * exposure + wp.cw_mul(trans, bg)
+
+
+def _channel_extremes(absorption: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per cell, the largest and smallest absorption over the RGB channels."""
+    r, g, b = absorption[..., 0], absorption[..., 1], absorption[..., 2]
+    return np.maximum(np.maximum(r, g), b), np.minimum(np.minimum(r, g), b)
+
+
+def _absorbing_box(largest: np.ndarray) -> tuple[tuple[int, int, int], tuple[int, int, int]]:
+    """Lower and upper (exclusive) corner of the cells with any absorption (``largest`` is the
+    per-cell maximum over channels); zeros when there are none."""
+    occupied = largest > 0.0
+    if not occupied.any():
+        return (0, 0, 0), (0, 0, 0)
+    lo, hi = [], []
+    for axis in range(3):
+        other = tuple(a for a in range(3) if a != axis)
+        where = np.flatnonzero(occupied.any(axis=other))
+        lo.append(int(where[0]))
+        hi.append(int(where[-1]) + 1)
+    return tuple(lo), tuple(hi)
+
+
+def _number(value, name: str, lo: float | None = None, hi: float | None = None) -> float:
+    if isinstance(value, bool) or not isinstance(value, Real):
+        raise TypeError(f"{name} must be a number, got {value!r}")
+    value = float(value)
+    if not np.isfinite(value) or (lo is not None and value < lo) or (hi is not None and value > hi):
+        bounds = f"[{lo if lo is not None else '-inf'}, {hi if hi is not None else 'inf'}]"
+        raise ValueError(f"{name} must be finite and in {bounds}, got {value!r}")
+    return value
+
+
+def _background(background) -> tuple[int, tuple[float, float, float]]:
+    if isinstance(background, str):
+        if background != "sky":
+            raise ValueError(f"background must be 'sky' or an RGB colour (3 numbers >= 0), got {background!r}")
+        return BACKGROUND_SKY, (0.0, 0.0, 0.0)
+    try:
+        rgb = np.asarray(background, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TypeError(f"background must be 'sky' or an RGB colour (3 numbers >= 0), got {background!r}") from None
+    if rgb.shape != (3,) or not np.all(np.isfinite(rgb)) or rgb.min() < 0.0:
+        raise ValueError(f"background must be 'sky' or an RGB colour (3 finite numbers >= 0), got {background!r}")
+    return BACKGROUND_FLAT, tuple(float(v) for v in rgb.astype(np.float32))
+
+
+def _shading_of(scene: Scene, result) -> np.ndarray:
+    if isinstance(result, Result):
+        shading = result.shading
+    elif isinstance(result, np.ndarray):
+        shading = result
+    else:
+        raise TypeError(f"result must be a warp_mas.Result or a shading array, got {type(result).__name__}")
+    if tuple(shading.shape) != scene.shape + (3,):
+        raise ValueError(f"result shading has shape {tuple(shading.shape)}, but the scene needs "
+                         f"{scene.shape + (3,)}")
+    return np.ascontiguousarray(shading, dtype=np.float32)
+
+
+def _check_scene(scene) -> None:
+    if not isinstance(scene, Scene):
+        raise TypeError(f"scene must be a warp_mas.Scene, got {type(scene).__name__}")
+    if scene.ndim != 3:
+        raise ValueError(f"render_view needs a 3D scene (nz, ny, nx), got grid shape {scene.shape!r}")
+
+
+def _check_camera(scene: Scene, camera) -> Camera:
+    if camera is None:
+        return Camera.from_scene(scene)
+    if not isinstance(camera, Camera):
+        raise TypeError(f"camera must be a warp_mas.render.Camera, got {type(camera).__name__}")
+    return camera
+
+
+def _check_options(exposure, ambient, albedo) -> tuple[float, float, float]:
+    return (_number(exposure, "exposure", 0.0), _number(ambient, "ambient", 0.0, 1.0),
+            _number(albedo, "albedo", 0.0, 1.0))
+
+
+def _check_threshold(opaque_threshold) -> float:
+    value = _number(opaque_threshold, "opaque_threshold", 0.0, 1.0)
+    if value <= 0.0:
+        raise ValueError(f"opaque_threshold must be in (0, 1], got {opaque_threshold!r}")
+    return value
+
+
+class ViewRenderer:
+    """A 3D scene and its shading uploaded to a device once, for rendering many views.
+
+    ``render_view`` is ``ViewRenderer(scene, result, ...).render(camera, ...)``; keep a
+    ``ViewRenderer`` to render several cameras (a turntable, an interactive view) of the same
+    shading without uploading it again. Arguments as in ``render_view``.
+    """
+
+    def __init__(self, scene: Scene, result, *, opaque_threshold: float = 1.0, device=None):
+        _check_scene(scene)
+        shading = _shading_of(scene, result)
+        self.opaque_threshold = _check_threshold(opaque_threshold)
+        self.scene = scene
+        self.device = wp.get_device(device)
+        largest, smallest = _channel_extremes(scene.absorption)
+        self.box_lo, self.box_hi = _absorbing_box(largest)
+        self.light = scene.light_positions.astype(np.float64).mean(axis=0)
+        free = (smallest < self.opaque_threshold).astype(np.float32)
+        n_free = float(free.sum(dtype=np.float64))
+        #: Mean shading of the cells that are not surfaces: the unit of the ambient fill light.
+        self.level = (np.einsum("kij,kijc->c", free, shading, dtype=np.float64) / n_free if n_free > 0
+                      else np.zeros(3))
+        self.absorption = wp.array(scene.absorption, dtype=wp.vec3, device=self.device)
+        self.shading = wp.array(shading, dtype=wp.vec3, device=self.device)
+
+    def launch(self, camera: Camera, image: wp.array, *, background="sky", exposure: float = 1.0,
+               ambient: float = 0.1, albedo: float = 0.5) -> wp.array:
+        """Launch the render kernel into ``image`` (a ``(h, w)`` ``wp.vec3`` array on the
+        renderer's device, ``camera.size``) without copying back; returns ``image``."""
+        camera = _check_camera(self.scene, camera)
+        exposure, ambient, albedo = _check_options(exposure, ambient, albedo)
+        bg_mode, bg_flat = _background(background)
+        if tuple(image.shape) != camera.size:
+            raise ValueError(f"image has shape {tuple(image.shape)}, but camera.size is {camera.size}")
+        forward, right, up = camera.basis()
+        wp.launch(
+            render_view_kernel,
+            dim=camera.size,
+            inputs=[
+                self.absorption, self.shading, wp.vec3i(*self.box_lo), wp.vec3i(*self.box_hi),
+                wp.vec3(*camera.position), wp.vec3(*forward), wp.vec3(*right), wp.vec3(*up),
+                float(np.tan(np.radians(camera.fov_deg) * 0.5)), float(camera.aspect), wp.vec3(*self.light),
+                self.opaque_threshold, wp.vec3(*(ambient * self.level)), albedo, exposure,
+                bg_mode, wp.vec3(*bg_flat), wp.vec3(*SKY_ZENITH), wp.vec3(*SKY_HORIZON), wp.vec3(*SKY_GROUND),
+            ],
+            outputs=[image],
+            device=self.device,
+        )
+        return image
+
+    def render(self, camera: Camera | None = None, *, background="sky", exposure: float = 1.0,
+               ambient: float = 0.1, albedo: float = 0.5) -> np.ndarray:
+        """The view from ``camera`` (default ``Camera.from_scene``), float32 ``(h, w, 3)``."""
+        camera = _check_camera(self.scene, camera)
+        _check_options(exposure, ambient, albedo)
+        _background(background)
+        image = wp.empty(camera.size, dtype=wp.vec3, device=self.device)
+        self.launch(camera, image, background=background, exposure=exposure, ambient=ambient, albedo=albedo)
+        return image.numpy()
+
+
+def render_view(
+    scene: Scene,
+    result,
+    camera: Camera | None = None,
+    *,
+    background="sky",
+    exposure: float = 1.0,
+    ambient: float = 0.1,
+    albedo: float = 0.5,
+    opaque_threshold: float = 1.0,
+    device=None,
+) -> np.ndarray:
+    """Render a camera view of a 3D scene lit by its propagated shading.
+
+    Parameters
+    ----------
+    scene : Scene
+        A 3D scene (absorption ``(nz, ny, nx, 3)`` and lights).
+    result : Result or ndarray
+        The scene's propagation (``wm.propagate``), or its shading volume
+        ``(nz, ny, nx, 3)`` directly; uploaded to ``device`` once per call.
+    camera : Camera, optional
+        Default ``Camera.from_scene(scene)``: the scene's ``[camera]`` table or a 3/4 view from
+        above framing the whole grid.
+    background : "sky" or sequence of 3 float, optional
+        What rays that leave the scene show: a sky gradient along the camera's up, or this flat
+        linear RGB colour. Composited as given behind the scene (not scaled by ``exposure``).
+    exposure : float, optional
+        Linear factor (``>= 0``) on the scene's radiance (surfaces and media).
+    ambient : float, optional
+        In ``[0, 1]``: strength of the unshadowed fill light on surfaces, relative to the mean
+        shading of the non-surface cells (0: surfaces are lit by the propagation only).
+    albedo : float, optional
+        In ``[0, 1]``: single-scattering albedo of the grey part of a medium's extinction
+        (0: pure absorbing filter; 1: a grey medium glows with all the light it stops).
+    opaque_threshold : float, optional
+        In ``(0, 1]``: a cell whose absorption is at least this in every channel is a surface.
+    device : str, optional
+        Warp device; default Warp's default device.
+
+    Returns
+    -------
+    ndarray of float32, shape ``(h, w, 3)``
+        Linear HDR RGB; row 0 is the top of the image.
+
+    Raises
+    ------
+    ValueError, TypeError
+        Before anything is uploaded: a 2D scene, a shading of the wrong shape, an invalid
+        camera, background or option.
+    """
+    _check_scene(scene)
+    _shading_of(scene, result)
+    camera = _check_camera(scene, camera)
+    _check_options(exposure, ambient, albedo)
+    _check_threshold(opaque_threshold)
+    _background(background)
+    renderer = ViewRenderer(scene, result, opaque_threshold=opaque_threshold, device=device)
+    return renderer.render(camera, background=background, exposure=exposure, ambient=ambient, albedo=albedo)
