@@ -40,6 +40,7 @@ from numbers import Real
 import numpy as np
 import warp as wp
 
+from ..device_scene import absorbing_box
 from ..result import Result
 from ..scene import Scene
 from .camera import Camera
@@ -255,21 +256,6 @@ def _channel_extremes(absorption: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.maximum(np.maximum(r, g), b), np.minimum(np.minimum(r, g), b)
 
 
-def _absorbing_box(largest: np.ndarray) -> tuple[tuple[int, int, int], tuple[int, int, int]]:
-    """Lower and upper (exclusive) corner of the cells with any absorption (``largest`` is the
-    per-cell maximum over channels); zeros when there are none."""
-    occupied = largest > 0.0
-    if not occupied.any():
-        return (0, 0, 0), (0, 0, 0)
-    lo, hi = [], []
-    for axis in range(3):
-        other = tuple(a for a in range(3) if a != axis)
-        where = np.flatnonzero(occupied.any(axis=other))
-        lo.append(int(where[0]))
-        hi.append(int(where[-1]) + 1)
-    return tuple(lo), tuple(hi)
-
-
 def _number(value, name: str, lo: float | None = None, hi: float | None = None) -> float:
     if isinstance(value, bool) or not isinstance(value, Real):
         raise TypeError(f"{name} must be a number, got {value!r}")
@@ -349,7 +335,7 @@ class ViewRenderer:
         self.scene = scene
         self.device = wp.get_device(device)
         largest, smallest = _channel_extremes(scene.absorption)
-        self.box_lo, self.box_hi = _absorbing_box(largest)
+        self.box_lo, self.box_hi = absorbing_box(scene.absorption)
         self.light = scene.light_positions.astype(np.float64).mean(axis=0)
         free = (smallest < self.opaque_threshold).astype(np.float32)
         n_free = float(free.sum(dtype=np.float64))
