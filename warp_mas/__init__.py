@@ -16,13 +16,23 @@ __all__ = ["__version__", "Blackboard", "EMPTY", "OPAQUE", "PointLight", "Result
 
 
 def __getattr__(name):
-    # Lazily import the parts that pull in file formats, so `import warp_mas` stays light.
+    # Lazily import the parts that pull in file formats, torch or rendering, so that
+    # `import warp_mas` stays light.
     lazy = {
         "load_scene": ("scenefile", "load_scene"),
         "write_exr": ("io.exr", "write_exr"),
         "read_exr": ("io.exr", "read_exr"),
         "write_nvdb": ("io.nvdb", "write_nvdb"),
         "read_nvdb": ("io.nvdb", "read_nvdb"),
+        "vjp": ("gradients", "vjp"),
+        "shade_on_tape": ("gradients", "shade_on_tape"),
+        "absorption_array": ("gradients", "absorption_array"),
+        "DifferentiablePropagation": ("gradients", "DifferentiablePropagation"),
+        "propagate_torch": ("torch_interop", "propagate_torch"),
+        "optimize_absorption": ("inverse_design", "optimize_absorption"),
+        "Camera": ("render", "Camera"),
+        "render_view": ("render", "render_view"),
+        "Propagator": ("incremental", "Propagator"),
     }
     if name in lazy:
         import importlib

@@ -20,6 +20,9 @@ R2_A1 = wp.constant(0.7548776662466927)
 R2_A2 = wp.constant(0.5698402909980532)
 R2_A3 = wp.constant(0.4301597090019468)
 
+#: The crossing "time" of an axis that has no crossing left.
+NEVER = wp.constant(1.0e30)
+
 
 @wp.func
 def axis_step(p: float, d: float, cell: int):
@@ -62,6 +65,8 @@ def optical_depth(
     Only the part of the segment inside ``[box_lo, box_hi)`` (the cells that hold any
     absorption) is walked: outside it the extinction is zero. Each axis steps exactly the
     number of cell boundaries between the first and last cell, so the walk cannot leave the box.
+    The march carries only index state and the additive ``tau``; nothing multiplies across
+    iterations.
     """
     tau = wp.vec3(0.0)
     if box_hi[0] <= box_lo[0] or box_hi[1] <= box_lo[1] or box_hi[2] <= box_lo[2]:
@@ -85,25 +90,43 @@ def optical_depth(
     stride0 = shape[1] * shape[2]
     stride1 = shape[2]
     idx = c0 * stride0 + c1 * stride1 + c2
-    n = wp.abs(e0 - c0) + wp.abs(e1 - c1) + wp.abs(e2 - c2)
+    # crossings left per axis; an axis with none left never moves again, so rounding at a
+    # corner cannot walk the segment out of [start cell, end cell]
+    r0 = wp.abs(e0 - c0)
+    r1 = wp.abs(e1 - c1)
+    r2 = wp.abs(e2 - c2)
+    if r0 == 0:
+        tm0 = NEVER
+    if r1 == 0:
+        tm1 = NEVER
+    if r2 == 0:
+        tm2 = NEVER
     t = span[0]
-    for _i in range(n):
-        # the nearest crossing moves; a finished axis's next crossing lies beyond the end
+    for _i in range(r0 + r1 + r2):
         if tm0 < tm1 and tm0 < tm2:
             tau += sigma[idx] * wp.max(tm0 - t, 0.0)
             t = tm0
             idx += s0 * stride0
+            r0 -= 1
             tm0 += td0
+            if r0 == 0:
+                tm0 = NEVER
         elif tm1 < tm2:
             tau += sigma[idx] * wp.max(tm1 - t, 0.0)
             t = tm1
             idx += s1 * stride1
+            r1 -= 1
             tm1 += td1
+            if r1 == 0:
+                tm1 = NEVER
         else:
             tau += sigma[idx] * wp.max(tm2 - t, 0.0)
             t = tm2
             idx += s2
+            r2 -= 1
             tm2 += td2
+            if r2 == 0:
+                tm2 = NEVER
     tau += sigma[idx] * wp.max(span[1] - t, 0.0)
     return tau * wp.length(d)
 
