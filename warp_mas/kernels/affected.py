@@ -28,9 +28,9 @@ Why the tests are conservative:
 
 import warp as wp
 
-from .bresenham import cell_index, to_fixed
+from .bresenham import bresenham_start, bresenham_step, cell_index, to_fixed
 from .exact import clip_to_box
-from .shading import falloff_factor, mean_transmittance
+from .shading import shade_cell
 
 
 @wp.func
@@ -187,24 +187,16 @@ def bresenham_update(
     the old transmission is taken out and what it deposits under the new one is put in, in one
     walk (the paper's "continue the propagation from any position").
 
-    The walk is ``warp_mas.kernels.bresenham.bresenham_deposit``'s, step for step, carrying both
+    The walk is ``warp_mas.kernels.bresenham.bresenham_deposit``'s (the same ``bresenham_start``
+    and ``bresenham_step``), carrying both
     transmittances; each step writes only the difference of the two deposits (fixed-point
     integers), so the cells before the first changed one, where both are equal, get no atomic
     at all. The blackboard ends exactly as after ``sign=-1`` with the old and ``sign=+1`` with the
     new transmission. ``steps`` accumulates ``[old ray's steps, new ray's steps, cells walked]``.
     """
     r = wp.tid()
-    end = ray_ends[ray_ids[r]]
     p = light_cells[light]
-    d = wp.vec3i(wp.abs(end[0] - p[0]), wp.abs(end[1] - p[1]), wp.abs(end[2] - p[2]))
-    s = wp.vec3i(wp.sign(end[0] - p[0]), wp.sign(end[1] - p[1]), wp.sign(end[2] - p[2]))
-    n = wp.max(wp.max(d[0], d[1]), d[2])
-    e0 = 2 * d[0] - n
-    e1 = 2 * d[1] - n
-    e2 = 2 * d[2] - n
-    z = p[0]
-    y = p[1]
-    x = p[2]
+    d, s, n, e = bresenham_start(p, ray_ends[ray_ids[r]])
     t_old = wp.vec3(1.0, 1.0, 1.0)
     t_new = wp.vec3(1.0, 1.0, 1.0)
     alive_old = int(1)
@@ -214,7 +206,7 @@ def bresenham_update(
     walked = wp.int64(0)
     zero = wp.vec3l(wp.int64(0), wp.int64(0), wp.int64(0))
     for _step in range(n + 1):
-        c = (z * shape[1] + y) * shape[2] + x
+        c = cell_index(p, shape)
         walked += wp.int64(1)
         delta = zero
         dcount = int(0)
@@ -238,18 +230,7 @@ def bresenham_update(
             wp.atomic_add(ray_count, light, c, wp.int32(dcount))
         if alive_old == 0 and alive_new == 0:
             break
-        if e0 > 0:
-            z += s[0]
-            e0 -= 2 * n
-        if e1 > 0:
-            y += s[1]
-            e1 -= 2 * n
-        if e2 > 0:
-            x += s[2]
-            e2 -= 2 * n
-        e0 += 2 * d[0]
-        e1 += 2 * d[1]
-        e2 += 2 * d[2]
+        p, e = bresenham_step(p, e, d, s, n)
     wp.atomic_add(steps, 0, n_old)
     wp.atomic_add(steps, 1, n_new)
     wp.atomic_add(steps, 2, walked)
@@ -299,20 +280,11 @@ def shade_window(
     per_light: wp.array2d(dtype=wp.vec3),
     shading: wp.array(dtype=wp.vec3),
 ):
-    """``warp_mas.kernels.shading.shade`` restricted to the cells of a box window: the same
-    arithmetic line for line (float64 inside, rounded once), so the values are those of a full
-    shading pass. ``tests/test_incremental.py`` checks that they stay bit-identical."""
+    """``warp_mas.kernels.shading.shade`` restricted to the cells of a box window (the same
+    ``shade_cell``, so the values are those of a full shading pass)."""
     k = wp.tid()
     z = window_lo[0] + k / (window_shape[1] * window_shape[2])
     y = window_lo[1] + (k / window_shape[2]) % window_shape[1]
     x = window_lo[2] + k % window_shape[2]
-    c = (z * shape[1] + y) * shape[2] + x
-    centre = wp.vec3d(wp.float64(z) + wp.float64(0.5), wp.float64(y) + wp.float64(0.5), wp.float64(x) + wp.float64(0.5))
-    total = wp.vec3d(wp.float64(0.0))
-    for l in range(light_positions.shape[0]):
-        t = mean_transmittance(transmittance_sum[l, c], ray_count[l, c])
-        f = falloff_factor(light_falloff[l], light_positions[l], centre)
-        value = wp.cw_mul(wp.vec3d(light_radiance[l]), t) * f
-        per_light[l, c] = wp.vec3(value)
-        total += value
-    shading[c] = wp.vec3(total * wp.float64(combine_weight))
+    shade_cell(transmittance_sum, ray_count, shape, (z * shape[1] + y) * shape[2] + x, light_positions,
+               light_radiance, light_falloff, combine_weight, per_light, shading)

@@ -40,6 +40,29 @@ def ray_length(start: wp.vec3i, end: wp.vec3i) -> int:
     return wp.max(wp.max(wp.abs(end[0] - start[0]), wp.abs(end[1] - start[1])), wp.abs(end[2] - start[2]))
 
 
+@wp.func
+def bresenham_start(start: wp.vec3i, end: wp.vec3i):
+    """Per-axis distances, directions, step count ``n`` and initial error terms of a ray."""
+    d = wp.vec3i(wp.abs(end[0] - start[0]), wp.abs(end[1] - start[1]), wp.abs(end[2] - start[2]))
+    s = wp.vec3i(wp.sign(end[0] - start[0]), wp.sign(end[1] - start[1]), wp.sign(end[2] - start[2]))
+    n = wp.max(wp.max(d[0], d[1]), d[2])
+    e = wp.vec3i(2 * d[0] - n, 2 * d[1] - n, 2 * d[2] - n)
+    return d, s, n, e
+
+
+@wp.func
+def bresenham_step(p: wp.vec3i, e: wp.vec3i, d: wp.vec3i, s: wp.vec3i, n: int):
+    """One step of the N-D Bresenham: the next cell and error terms."""
+    q = p
+    f = e
+    for i in range(3):
+        if f[i] > 0:
+            q[i] = q[i] + s[i]
+            f[i] = f[i] - 2 * n
+        f[i] = f[i] + 2 * d[i]
+    return q, f
+
+
 @wp.kernel(enable_backward=False)
 def bresenham_deposit(
     transmission: wp.array(dtype=wp.vec3),
@@ -58,38 +81,18 @@ def bresenham_deposit(
     ends at its boundary cell, or as soon as every channel is exactly zero.
     """
     l, r = wp.tid()
-    end = ray_ends[ray_ids[r]]
     p = light_cells[l]
-    d = wp.vec3i(wp.abs(end[0] - p[0]), wp.abs(end[1] - p[1]), wp.abs(end[2] - p[2]))
-    s = wp.vec3i(wp.sign(end[0] - p[0]), wp.sign(end[1] - p[1]), wp.sign(end[2] - p[2]))
-    n = wp.max(wp.max(d[0], d[1]), d[2])
-    e0 = 2 * d[0] - n
-    e1 = 2 * d[1] - n
-    e2 = 2 * d[2] - n
-    z = p[0]
-    y = p[1]
-    x = p[2]
+    d, s, n, e = bresenham_start(p, ray_ends[ray_ids[r]])
     t = wp.vec3(1.0, 1.0, 1.0)
     count_sign = wp.int32(sign)
     for _step in range(n + 1):
-        c = (z * shape[1] + y) * shape[2] + x
+        c = cell_index(p, shape)
         t = wp.cw_mul(t, transmission[c])
         wp.atomic_add(transmittance_sum, l, c, to_fixed(t) * sign)
         wp.atomic_add(ray_count, l, c, count_sign)
         if t[0] == 0.0 and t[1] == 0.0 and t[2] == 0.0:
             break
-        if e0 > 0:
-            z += s[0]
-            e0 -= 2 * n
-        if e1 > 0:
-            y += s[1]
-            e1 -= 2 * n
-        if e2 > 0:
-            x += s[2]
-            e2 -= 2 * n
-        e0 += 2 * d[0]
-        e1 += 2 * d[1]
-        e2 += 2 * d[2]
+        p, e = bresenham_step(p, e, d, s, n)
 
 
 @wp.kernel(enable_backward=False)

@@ -36,11 +36,12 @@ def mean_transmittance(tsum: wp.vec3l, count: int) -> wp.vec3d:
     return wp.vec3d(wp.float64(tsum[0]) * inv, wp.float64(tsum[1]) * inv, wp.float64(tsum[2]) * inv)
 
 
-@wp.kernel(enable_backward=False)
-def shade(
+@wp.func
+def shade_cell(
     transmittance_sum: wp.array2d(dtype=wp.vec3l),
     ray_count: wp.array2d(dtype=wp.int32),
     shape: wp.vec3i,
+    c: int,
     light_positions: wp.array(dtype=wp.vec3d),
     light_radiance: wp.array(dtype=wp.vec3),
     light_falloff: wp.array(dtype=wp.int32),
@@ -48,9 +49,8 @@ def shade(
     per_light: wp.array2d(dtype=wp.vec3),
     shading: wp.array(dtype=wp.vec3),
 ):
-    """Per cell ``c``: every light's hard shading, and their weighted sum (float64 inside,
-    rounded to float32 once; light positions in float64 so that the falloff is exact)."""
-    c = wp.tid()
+    """Cell ``c``'s hard shading per light and their weighted sum (float64 inside, rounded to
+    float32 once; light positions in float64 so that the falloff is exact)."""
     z = c / (shape[1] * shape[2])
     y = (c / shape[2]) % shape[1]
     x = c % shape[2]
@@ -63,3 +63,20 @@ def shade(
         per_light[l, c] = wp.vec3(value)
         total += value
     shading[c] = wp.vec3(total * wp.float64(combine_weight))
+
+
+@wp.kernel(enable_backward=False)
+def shade(
+    transmittance_sum: wp.array2d(dtype=wp.vec3l),
+    ray_count: wp.array2d(dtype=wp.int32),
+    shape: wp.vec3i,
+    light_positions: wp.array(dtype=wp.vec3d),
+    light_radiance: wp.array(dtype=wp.vec3),
+    light_falloff: wp.array(dtype=wp.int32),
+    combine_weight: float,
+    per_light: wp.array2d(dtype=wp.vec3),
+    shading: wp.array(dtype=wp.vec3),
+):
+    """Per cell: every light's hard shading and their combination."""
+    shade_cell(transmittance_sum, ray_count, shape, wp.tid(), light_positions, light_radiance, light_falloff,
+               combine_weight, per_light, shading)
