@@ -88,3 +88,37 @@ def test_failure_while_writing_leaves_nothing(tmp_path, monkeypatch):
     out = tmp_path / "out"
     assert main(["render", str(SCENES / "paper_fig08_rays16.toml"), "-o", str(out), "--device", "cpu"]) == 2
     assert not out.exists()
+
+
+def test_animate_writes_frames_and_a_gif(tmp_path, capsys):
+    from PIL import Image
+
+    scene = SCENES / "anim_sliding_glass.toml"
+    assert main(["animate", str(scene), "-o", str(tmp_path), "--device", "cpu", "--frames", "4"]) == 0
+    out = capsys.readouterr().out
+    assert len(list(tmp_path.glob("anim_sliding_glass_*.exr"))) == 4
+    gif = Image.open(tmp_path / "anim_sliding_glass.gif")
+    assert gif.n_frames == 4
+    lines = [l for l in out.splitlines() if l.startswith("frame")]
+    assert len(lines) == 4 and "full" in lines[0] and "incremental" in lines[1] and "work" in lines[1]
+
+
+def test_animate_needs_keyframes(tmp_path, capsys):
+    assert main(["animate", str(SCENES / "paper_fig12_opaque.toml"), "-o", str(tmp_path / "a")]) == 2
+    assert "animation" in capsys.readouterr().err
+    assert not (tmp_path / "a").exists()
+
+
+def test_view_renders_every_3d_scene(tmp_path):
+    import numpy as np
+    from PIL import Image
+
+    for scene in sorted(SCENES.glob("*.toml")):
+        from warp_mas import load_scene
+
+        if load_scene(scene).ndim != 3:
+            continue
+        assert main(["view", str(scene), "-o", str(tmp_path), "--device", "cpu"]) == 0
+        image = np.asarray(Image.open(tmp_path / f"{scene.stem}_view.png"))
+        assert image.std() > 5, f"{scene.stem}: a blank view"
+        assert (tmp_path / f"{scene.stem}_view.exr").is_file()

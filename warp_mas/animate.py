@@ -7,8 +7,8 @@ the blackboard from frame to frame and recomputes only what each move can affect
 
 * ``OUTDIR/<stem>_0000.exr``, ``<stem>_0001.exr``, ... -- each frame's shading
   (``warp_mas.io.exr.write_exr``: 2D single part, 3D one part per z-slice);
-* ``OUTDIR/<stem>.gif`` -- a tone-mapped preview (2D: the whole grid; 3D: the middle slice
-  across ``slice_axis``, z by default), enlarged to about 512 pixels; or one
+* ``OUTDIR/<stem>.gif`` -- a tone-mapped preview (2D: the whole grid; 3D: the camera view, or
+  the middle slice across ``slice_axis`` with ``view="slice"``), enlarged to about 512 pixels; or one
   ``<stem>_0000.png``... per frame with ``preview="png"``;
 
 and returns one record per frame: the work done and the time taken. If anything fails, the
@@ -64,10 +64,14 @@ def _frame_list(frames, count: int) -> list[int]:
     return [int(f) for f in chosen]
 
 
-def _preview_image(shading: np.ndarray, slice_axis: int, exposure: float) -> np.ndarray:
+def _preview_image(shading: np.ndarray, slice_axis: int, exposure: float, view=None) -> np.ndarray:
+    """The 2D shading, a 3D camera view (``view``: HDR image) or a 3D slice, tone-mapped."""
     from .display import slice_view, to_uint8, tonemap, upscale_nearest
 
-    image = shading if shading.ndim == 3 else slice_view(shading, axis=slice_axis)
+    if view is not None:
+        image = view
+    else:
+        image = shading if shading.ndim == 3 else slice_view(shading, axis=slice_axis)
     picture = to_uint8(tonemap(image, exposure=exposure))
     factor = max(1, PREVIEW_SIZE // max(picture.shape[:2]))
     return upscale_nearest(picture, factor) if factor > 1 else picture
@@ -89,7 +93,8 @@ def format_frame(record: dict) -> str:
 
 def animate(scene, outdir, *, method: str | None = None, combine: str | None = None, samples: int | None = None,
             device=None, frames=None, write_exr: bool = True, preview: str | None = "gif", progress=None,
-            memory_cap_bytes=None, exposure: float = 0.0, fps: float = 12.0, slice_axis: int = 0) -> list[dict]:
+            memory_cap_bytes=None, exposure: float = 0.0, fps: float = 12.0, slice_axis: int = 0,
+            view: str = "camera") -> list[dict]:
     """Propagate every frame of an animated scene incrementally and write the frames.
 
     Parameters
@@ -120,7 +125,10 @@ def animate(scene, outdir, *, method: str | None = None, combine: str | None = N
     fps : float, optional
         GIF frame rate.
     slice_axis : int, optional
-        For 3D scenes, the axis whose middle slice the preview shows (0 = z).
+        For 3D scenes previewed with ``view="slice"``: the axis whose middle slice is shown.
+    view : {"camera", "slice"}, optional
+        What a 3D preview shows: the scene through its ``[camera]`` (or the default framing,
+        ``warp_mas.render``), or the middle slice of the shading volume.
 
     Returns
     -------
@@ -157,6 +165,8 @@ def animate(scene, outdir, *, method: str | None = None, combine: str | None = N
         progress = print
     if progress is not None and not callable(progress):
         raise TypeError(f"progress must be a callable, True or None, got {progress!r}")
+    if view not in ("camera", "slice"):
+        raise ValueError(f"view must be 'camera' or 'slice', got {view!r}")
     if isinstance(slice_axis, bool) or not isinstance(slice_axis, Integral) or not 0 <= slice_axis <= 2:
         raise ValueError(f"slice_axis must be 0, 1 or 2, got {slice_axis!r}")
     chosen = _frame_list(frames, animation.frame_count(scene))
@@ -169,6 +179,11 @@ def animate(scene, outdir, *, method: str | None = None, combine: str | None = N
     if preview == "png":
         from .io.preview import write_png
 
+    camera = None
+    if scene.ndim == 3 and view == "camera" and preview is not None:
+        from .render import Camera
+
+        camera = Camera.from_scene(scene)
     created = not outdir.exists()
     written: list[Path] = []
     records: list[dict] = []
@@ -191,7 +206,12 @@ def animate(scene, outdir, *, method: str | None = None, combine: str | None = N
                 written.append(exr_path)
                 _write_exr(exr_path, result)
             if preview is not None:
-                image = _preview_image(result.shading, slice_axis, exposure)
+                view = None
+                if camera is not None:
+                    from .render import render_view
+
+                    view = render_view(scene.replace(absorption=prop.absorption), result, camera, device=device)
+                image = _preview_image(result.shading, slice_axis, exposure, view)
                 if preview == "png":
                     png = outdir / f"{stem}_{frame:04d}.png"
                     written.append(png)

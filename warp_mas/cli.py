@@ -176,7 +176,7 @@ def cmd_animate(args) -> None:
 
     start = time.perf_counter()
     rows = animate(scene, outdir, method=method, combine=combine, samples=samples, device=args.device,
-                   frames=args.frames, progress=_say)
+                   frames=args.frames, progress=_say, exposure=args.exposure)
     _say(f"wrote {len(rows)} frame(s) to {outdir} in {time.perf_counter() - start:.3f} s")
 
 
