@@ -238,3 +238,20 @@ def test_bad_scene(absorption, lights, match):
 def test_bad_light(kwargs, exc, match):
     with pytest.raises(exc, match=match):
         wm.PointLight(**kwargs)
+
+
+@pytest.mark.parametrize("method", ["bresenham", "exact"])
+def test_lights_in_batches_give_the_combined_shading(method, monkeypatch):
+    import sys
+
+    wmp = sys.modules["warp_mas.propagate"]  # the module, not the function of the same name
+
+    scene = random_scene(5, (9, 10, 11), 7)
+    full = wm.propagate(scene, method=method, device=DEVICE)
+    # a budget that fits three lights' blackboards: batches of 3, 3 and 1
+    budget = 3 * scene.absorption[..., 0].size * (3 * 8 + 4 + 3 * 4)
+    monkeypatch.setattr(wmp, "BATCH_BYTES", budget)
+    combined = wm.propagate(scene, method=method, device=DEVICE, per_light=False)
+    assert combined.per_light is None and combined.blackboard is None
+    np.testing.assert_allclose(combined.shading, full.shading, rtol=1e-6, atol=1e-7)
+    assert combined.stats["work"] == full.stats["work"]

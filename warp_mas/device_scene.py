@@ -6,6 +6,8 @@ code path. Nothing here launches a kernel.
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import warp as wp
 
@@ -76,6 +78,20 @@ class DeviceScene:
         self._all_rays = None
         self._all_cells = None
         self.set_absorption(scene.absorption)
+
+    def light_subset(self, lo: int, hi: int) -> "DeviceScene":
+        """The same grids with only lights ``lo:hi`` (views of the light arrays, no copies).
+
+        Build the grids a method needs (``transmission`` or ``extinction``) before taking
+        subsets, so that they are shared rather than built once per subset.
+        """
+        sub = copy.copy(self)
+        sub.lights = self.lights[lo:hi]
+        sub.n_lights = hi - lo
+        for name in ("light_positions_np", "light_cells_np", "radiance_np", "light_positions", "light_positions64",
+                     "light_cells", "light_radiance", "light_falloff"):
+            setattr(sub, name, getattr(self, name)[lo:hi])
+        return sub
 
     def set_absorption(self, absorption: np.ndarray):
         """Take a new absorption grid. The device grids derived from it are built on first use,

@@ -72,13 +72,18 @@ def cast_exact(dscene: DeviceScene, blackboard: Blackboard, cell_ids: wp.array, 
     )
 
 
-def shade(dscene: DeviceScene, blackboard: Blackboard, combine: str, per_light=None, shading=None):
-    """Reduce the blackboard to ``(per_light, shading)`` device arrays (allocated if not given)."""
+def shade(dscene: DeviceScene, blackboard: Blackboard, combine: str, per_light=None, shading=None, *,
+          n_lights_total: int | None = None):
+    """Reduce the blackboard to ``(per_light, shading)`` device arrays (allocated if not given).
+
+    ``n_lights_total`` is the number of lights the mean divides by when ``dscene`` holds only a
+    batch of them (default: its own count).
+    """
     if per_light is None:
         per_light = wp.empty((dscene.n_lights, dscene.n_cells), dtype=wp.vec3, device=dscene.device)
     if shading is None:
         shading = wp.empty(dscene.n_cells, dtype=wp.vec3, device=dscene.device)
-    weight = 1.0 / dscene.n_lights if combine == "mean" else 1.0
+    weight = 1.0 / (n_lights_total or dscene.n_lights) if combine == "mean" else 1.0
     wp.launch(
         ks.shade,
         dim=dscene.n_cells,
@@ -136,8 +141,51 @@ def launch_in_chunks(cast, ids: wp.array, progress, chunks: int = 20):
         progress(int(hi), total)
 
 
+#: Device memory for the blackboard and per-light buffers when ``per_light=False``: lights are
+#: then propagated in batches that fit, and only the combined shading is kept.
+BATCH_BYTES = 1 << 30
+
+
+def cast(dscene: DeviceScene, blackboard: Blackboard, method: str, samples: int, progress=None):
+    """Cast every ray (Bresenham) or compute every cell (exact) of ``dscene``'s lights."""
+    if method == "bresenham":
+        launch_in_chunks(lambda ids: cast_bresenham(dscene, blackboard, ids), dscene.all_rays, progress)
+    else:
+        launch_in_chunks(lambda ids: cast_exact(dscene, blackboard, ids, samples), dscene.all_cells, progress)
+
+
+def propagate_combined(dscene: DeviceScene, method: str, combine: str, samples: int, progress=None,
+                       batch_bytes: int | None = None):
+    """The combined shading only, lights propagated in batches whose blackboard fits
+    ``batch_bytes``. Returns ``(shading, work)``."""
+    batch_bytes = BATCH_BYTES if batch_bytes is None else batch_bytes
+    per_cell = 3 * 8 + 4 + 3 * 4  # blackboard entry and per-light value
+    batch = int(max(1, min(dscene.n_lights, batch_bytes // max(1, dscene.n_cells * per_cell))))
+    _ = dscene.transmission if method == "bresenham" else dscene.extinction  # shared by the batches
+    total = wp.zeros(dscene.n_cells, dtype=wp.vec3, device=dscene.device)
+    part = wp.empty(dscene.n_cells, dtype=wp.vec3, device=dscene.device)
+    per_light = wp.empty((batch, dscene.n_cells), dtype=wp.vec3, device=dscene.device)
+    blackboard = Blackboard(batch, dscene.grid, dscene.device)
+    work = 0
+    for lo in range(0, dscene.n_lights, batch):
+        sub = dscene.light_subset(lo, min(lo + batch, dscene.n_lights))
+        if sub.n_lights != blackboard.n_lights:
+            blackboard = Blackboard(sub.n_lights, dscene.grid, dscene.device)
+            per_light = per_light[: sub.n_lights]
+        else:
+            blackboard.zero()
+        cast(sub, blackboard, method, samples)
+        shade(sub, blackboard, combine, per_light, part, n_lights_total=dscene.n_lights)
+        wp.launch(ks.accumulate, dim=dscene.n_cells, inputs=[part], outputs=[total], device=dscene.device)
+        work += int(blackboard.ray_count.sum()) if method == "bresenham" else exact_work(sub, None, samples)
+        if progress is not None:
+            wp.synchronize_device(dscene.device)
+            progress(min(lo + batch, dscene.n_lights), dscene.n_lights)
+    return total, work
+
+
 def propagate(scene: Scene, method: str | None = None, combine: str | None = None, *, samples: int | None = None,
-              device=None, progress=None) -> Result:
+              device=None, per_light: bool = True, progress=None) -> Result:
     """Propagate every light through the scene and compute its shading.
 
     Parameters
@@ -157,6 +205,11 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
         1 samples the cell centre.
     device : str, optional
         Warp device (``"cpu"``, ``"cuda:0"``); default Warp's default device.
+    per_light : bool, optional
+        Keep every light's hard shading and the blackboard (default). With False only the
+        combined shading is kept (``result.per_light`` and ``result.blackboard`` are None) and
+        the lights are propagated in batches whose blackboard fits ``BATCH_BYTES``: for many
+        lights in large 3D grids.
     progress : callable, optional
         ``progress(done, total)``, called as slices of the rays (or cells) finish; the launch is
         then split into about 20 slices.
@@ -168,13 +221,21 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
         ``stats`` (``seconds``, ``work``: cells visited by all rays, ``full``: True).
     """
     method, combine, samples = resolve_settings(scene, method, combine, samples)
+    if not isinstance(per_light, bool):
+        raise TypeError(f"per_light must be True or False, got {per_light!r}")
     start = time.perf_counter()
     dscene = DeviceScene(scene, device)
+    if not per_light:
+        shading, work = propagate_combined(dscene, method, combine, samples, progress)
+        result = Result(shading=shading.numpy().reshape(dscene.grid + (3,)), per_light=None, blackboard=None,
+                        method=method, combine=combine, lights=list(scene.lights), voxel_size=scene.voxel_size,
+                        origin=tuple(scene.origin), name=scene.name, samples=samples)
+        result.device_shading, result.device_per_light = shading, None
+        result.stats = {"seconds": time.perf_counter() - start, "work": work, "full": True,
+                        "device": str(dscene.device)}
+        return result
     blackboard = Blackboard(dscene.n_lights, dscene.grid, dscene.device)
-    if method == "bresenham":
-        launch_in_chunks(lambda ids: cast_bresenham(dscene, blackboard, ids), dscene.all_rays, progress)
-    else:
-        launch_in_chunks(lambda ids: cast_exact(dscene, blackboard, ids, samples), dscene.all_cells, progress)
+    cast(dscene, blackboard, method, samples, progress)
     per_light, shading = shade(dscene, blackboard, combine)
     result = make_result(dscene, blackboard, per_light, shading, scene=scene, method=method, combine=combine,
                          samples=samples, stats={})

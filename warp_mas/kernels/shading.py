@@ -80,3 +80,10 @@ def shade(
     """Per cell: every light's hard shading and their combination."""
     shade_cell(transmittance_sum, ray_count, shape, wp.tid(), light_positions, light_radiance, light_falloff,
                combine_weight, per_light, shading)
+
+
+@wp.kernel(enable_backward=False)
+def accumulate(part: wp.array(dtype=wp.vec3), total: wp.array(dtype=wp.vec3)):
+    """``total += part``: combines the shadings of batches of lights."""
+    c = wp.tid()
+    total[c] = total[c] + part[c]
