@@ -101,12 +101,24 @@ def test_frames_equal_full_propagations(tmp_path, method):
 def test_3d_png_previews_and_a_frame_count(tmp_path):
     path = tmp_path / "ball.toml"
     path.write_text(SCENE_3D)
-    records = animate(path, tmp_path / "out", device=DEVICE, frames=3, write_exr=False, preview="png")
+    records = animate(path, tmp_path / "out", device=DEVICE, frames=3, write_exr=False, preview="png", view="slice")
     assert len(records) == 3 and all(r["exr"] is None for r in records)
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [f"ball_{k:04d}.png" for k in range(3)]
     with Image.open(tmp_path / "out" / "ball_0001.png") as image:
         assert image.size == (18 * 28, 16 * 28)  # middle z-slice (ny, nx), enlarged
     assert records[1]["cells"] > 0 and records[1]["rays"] == 0  # exact mode from the file
+
+
+def test_3d_previews_through_the_camera(tmp_path):
+    path = tmp_path / "ball.toml"
+    path.write_text(SCENE_3D)
+    animate(path, tmp_path / "out", device=DEVICE, frames=2, write_exr=False, preview="gif")
+    with Image.open(tmp_path / "out" / "ball.gif") as image:
+        assert image.size == (512, 512)  # the default 256x256 view, enlarged
+        assert image.n_frames == 2  # the moving ball changes the view
+    with pytest.raises(ValueError, match="view"):
+        animate(path, tmp_path / "bad", device=DEVICE, view="top")
+    assert not (tmp_path / "bad").exists()
 
 
 def test_chosen_frames_and_no_outputs(tmp_path):

@@ -116,7 +116,8 @@ def test_opaque_box_umbra_and_lit_region_match_geometry(method):
     inside[20:24, 28:36] = True
     # cells at least one cell away from the shadow's edge are decided exactly
     scale = (centres[..., 0] - light[0]) / (20 - light[0])  # face distance -> row distance
-    edge = (np.abs(x_at_face - 28) * scale < 1.0) | (np.abs(x_at_face - 36) * scale < 1.0)
+    with np.errstate(invalid="ignore"):
+        edge = (np.abs(x_at_face - 28) * scale < 1.0) | (np.abs(x_at_face - 36) * scale < 1.0)
     sure = ~edge & ~inside & (centres[..., 0] > 24)
     assert np.all(~lit[sure & shadow]), "light leaked into the umbra"
     assert np.all(lit[sure & ~shadow]), "lit region beside the box is dark"
