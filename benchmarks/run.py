@@ -79,13 +79,20 @@ def warp_impls():
     return impls
 
 
-def propagate_rows(scene: wm.Scene, case: str, method: str, repeats: int, extra_impls=()):
+def propagate_rows(scene: wm.Scene, case: str, method: str, repeats: int, extra_impls=(), per_light=True):
     rows = []
     for impl, device in warp_impls():
-        wm.propagate(scene, method=method, device=device)  # compile and warm up
-        seconds, res = best_of(lambda: (wm.propagate(scene, method=method, device=device), wp.synchronize())[0], repeats)
+        def run():
+            result = wm.propagate(scene, method=method, device=device, per_light=per_light)
+            wp.synchronize()
+            return result
+
+        if repeats > 1:
+            run()  # compile and warm up (kernels are compiled by the earlier, smaller cases anyway)
+        seconds, res = best_of(run, repeats)
         rows.append(dict(case=case, impl=impl, grid=list(scene.shape), lights=len(scene.lights), method=method,
-                         seconds=seconds, steps=res.stats["work"], steps_per_s=res.stats["work"] / seconds))
+                         per_light=per_light, seconds=seconds, steps=res.stats["work"],
+                         steps_per_s=res.stats["work"] / seconds))
     for impl, fn in extra_impls:
         seconds, steps = best_of(fn, 1)
         rows.append(dict(case=case, impl=impl, grid=list(scene.shape), lights=len(scene.lights), method=method,
@@ -131,15 +138,13 @@ def bench_3d(quick: bool):
     sizes = (64, 128) if quick else (64, 128, 256)
     for n in sizes:
         for n_lights in (1, 16):
-            if n == 256 and n_lights == 16:
-                methods = ("bresenham",)  # exact at 256^3 x 16 lights takes minutes on one core
-            elif quick and n == 128 and n_lights == 16:
-                methods = ("bresenham",)
-            else:
-                methods = ("bresenham", "exact")
+            methods = ("bresenham",) if quick and n == 128 and n_lights == 16 else ("bresenham", "exact")
             scene = medium_3d(n, n_lights)
             for method in methods:
-                rows = propagate_rows(scene, f"3d_{n}_{n_lights}lights", method, 1 if n >= 128 else 3)
+                # 16 lights at 256^3 would hold a 7.5 GB blackboard: keep the combined shading only
+                per_light = not (n == 256 and n_lights == 16)
+                rows = propagate_rows(scene, f"3d_{n}_{n_lights}lights", method, 3 if n <= 64 else 1,
+                                      per_light=per_light)
                 if n == 128 and n_lights == 1:
                     emit(dict(case=f"3d_128_1light_{method}", impl="check", metric="warp-cpu seconds",
                               value=rows["warp-cpu"]["seconds"], target="< 1"))

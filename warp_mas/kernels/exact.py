@@ -20,6 +20,11 @@ R2_A1 = wp.constant(0.7548776662466927)
 R2_A2 = wp.constant(0.5698402909980532)
 R2_A3 = wp.constant(0.4301597090019468)
 
+#: Optical depth beyond which ``exp(-tau)`` rounds to 0 in float32 (exp(-104) < 1.4e-45).
+DARK_DEPTH = wp.constant(104.0)
+#: What a walk that stopped early in the dark returns: large enough that ``exp(-tau)`` is 0.
+OPAQUE_DEPTH = wp.constant(1.0e30)
+
 #: The crossing "time" of an axis that has no crossing left.
 NEVER = wp.constant(1.0e30)
 
@@ -102,7 +107,12 @@ def optical_depth(
     if r2 == 0:
         tm2 = NEVER
     t = span[0]
+    # past this optical depth (in units of the segment parameter) exp(-tau) is 0 in float32
+    # in every channel, so the rest of the walk cannot change the result
+    opaque = DARK_DEPTH / wp.length(d)
     for _i in range(r0 + r1 + r2):
+        if tau[0] > opaque and tau[1] > opaque and tau[2] > opaque:
+            return wp.vec3(OPAQUE_DEPTH)
         if tm0 < tm1 and tm0 < tm2:
             tau += sigma[idx] * wp.max(tm0 - t, 0.0)
             t = tm0
