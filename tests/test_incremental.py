@@ -52,8 +52,8 @@ def assert_matches_full(result, prop: Propagator, method: str):
     np.testing.assert_allclose(result.shading, full.shading, atol=1e-5, rtol=0)
     np.testing.assert_allclose(result.per_light, full.per_light, atol=1e-5, rtol=0)
     if method == "bresenham":  # integer sums: exactly the same blackboard
-        np.testing.assert_array_equal(result.blackboard.transmittance_fixed.numpy(),
-                                      full.blackboard.transmittance_fixed.numpy())
+        np.testing.assert_array_equal(result.blackboard.records.numpy(),
+                                      full.blackboard.records.numpy())
         np.testing.assert_array_equal(result.blackboard.ray_count, full.blackboard.ray_count)
     return full
 
@@ -89,7 +89,7 @@ def test_bresenham_closed_form_matches_the_deposit_kernel(grid):
     for r in range(ds.n_rays):
         bb = Blackboard(ds.n_lights, ds.grid, DEVICE)
         cast_bresenham(ds, bb, wp.array([r], dtype=wp.int32, device=DEVICE))
-        counts = bb.count.numpy()
+        counts = bb.records.numpy()[..., 3]
         for l in range(ds.n_lights):
             cells = closed[l * ds.n_rays + r]
             expected = np.zeros(ds.n_cells, np.int32)
@@ -150,7 +150,7 @@ def test_shade_window_equals_the_shading_kernel():
     shading = wp.zeros_like(reference[1])
     lo, hi = (2, 3, 4), (9, 20, 13)
     wp.launch(ka.shade_window, dim=int(np.prod(np.subtract(hi, lo))),
-              inputs=[bb.transmittance_fixed, bb.count, ds.shape_vec, wp.vec3i(*lo), wp.vec3i(*np.subtract(hi, lo)),
+              inputs=[bb.records, ds.shape_vec, wp.vec3i(*lo), wp.vec3i(*np.subtract(hi, lo)),
                       ds.light_positions64, ds.light_radiance, ds.light_falloff, 0.5],
               outputs=[per_light, shading], device=DEVICE)
     window = tuple(slice(a, b) for a, b in zip(lo, hi))
@@ -244,8 +244,8 @@ def test_fused_walk_equals_two_casts():
         a, b = results
         assert a.stats["work"] == b.stats["work"] and a.stats["rays"] == b.stats["rays"]
         assert a.stats["steps"] <= a.stats["work"]
-        np.testing.assert_array_equal(a.blackboard.transmittance_fixed.numpy(),
-                                      b.blackboard.transmittance_fixed.numpy())
+        np.testing.assert_array_equal(a.blackboard.records.numpy(),
+                                      b.blackboard.records.numpy())
         np.testing.assert_array_equal(a.blackboard.ray_count, b.blackboard.ray_count)
         np.testing.assert_array_equal(a.shading, b.shading)
 
@@ -465,8 +465,13 @@ def test_object_moving_over_a_light(method):
 def test_count_sum_kernel_both_layouts():
     """The GPU layout of ``sum_counts`` (interleaved) and the CPU one (blocks) give the total."""
     rng = np.random.default_rng(1)
-    counts = rng.integers(-5, 1000, size=(3, 10007)).astype(np.int32)
-    array = wp.array(counts, dtype=wp.int32, device=DEVICE)
+    counts = rng.integers(-5, 1000, size=(3, 10007)).astype(np.int64)
+    records = np.zeros((3, 10007, 4), np.int64)
+    records[..., 3] = counts
+    records[..., :3] = 123  # the sums are not counted
+    from warp_mas.kernels.records import vec4l
+
+    array = wp.array(records, dtype=vec4l, device=DEVICE)
     threads = 64
     per_thread = -(-counts.shape[1] // threads)
     for block_stride, item_stride in ((1, threads), (per_thread, 1)):

@@ -1,15 +1,18 @@
 """The blackboard: the shared repository the rays write into (paper, section 3.2).
 
-On the device it is two arrays per light and cell: the sum of the transmittances of the rays
-(or sub-cell samples) recorded there, as fixed-point integers (``value * 2**40``), and their
-count. Fixed point makes the sums independent of the order rays arrive in (the same result on
-every run, on every device) and lets the incremental updater take a ray back out exactly.
+On the device it is one record per light and cell (``warp_mas.kernels.records``): the sum of
+the transmittances of the rays (or sub-cell samples) recorded there, as fixed-point integers
+(``value * 2**40``), and their count. Fixed point makes the sums independent of the order rays
+arrive in (the same result on every run, on every device) and lets the incremental updater
+take a ray back out exactly.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import warp as wp
+
+from .kernels.records import vec4l
 
 FIXED_SCALE = float(2**40)
 
@@ -30,28 +33,27 @@ class Blackboard:
         self.n_lights = int(n_lights)
         self.n_cells = int(np.prod(self.grid))
         self.device = wp.get_device(device)
-        self.transmittance_fixed = wp.zeros((self.n_lights, self.n_cells), dtype=wp.vec3l, device=self.device)
-        self.count = wp.zeros((self.n_lights, self.n_cells), dtype=wp.int32, device=self.device)
+        #: ``(n_lights, n_cells)`` records ``(r, g, b, count)``, int64, sums scaled by ``2**40``.
+        self.records = wp.zeros((self.n_lights, self.n_cells), dtype=vec4l, device=self.device)
 
     def zero(self):
-        self.transmittance_fixed.zero_()
-        self.count.zero_()
+        self.records.zero_()
 
     @property
     def nbytes(self) -> int:
         """Device memory held, in bytes."""
-        return self.n_lights * self.n_cells * (3 * 8 + 4)
+        return self.n_lights * self.n_cells * 4 * 8
 
     @property
     def transmittance_sum(self) -> np.ndarray:
         """Sum of recorded transmittances, float64, shape ``(n_lights,) + grid + (3,)``."""
-        fixed = self.transmittance_fixed.numpy().reshape((self.n_lights,) + self.grid + (3,))
+        fixed = self.records.numpy()[..., :3].reshape((self.n_lights,) + self.grid + (3,))
         return fixed.astype(np.float64) / FIXED_SCALE
 
     @property
     def ray_count(self) -> np.ndarray:
         """Rays (Bresenham) or sub-cell samples (exact) recorded per light and cell."""
-        return self.count.numpy().reshape((self.n_lights,) + self.grid).astype(np.int64)
+        return self.records.numpy()[..., 3].reshape((self.n_lights,) + self.grid).astype(np.int64)
 
     @property
     def mean_transmittance(self) -> np.ndarray:

@@ -28,8 +28,7 @@ from .device_scene import DeviceScene
 from .kernels import adjoints as ka
 from .kernels import bresenham as kb
 from .kernels import exact as ke
-from .kernels import shading as ks
-from .propagate import resolve_settings
+from .propagate import launch_shade, resolve_settings
 from .scene import Scene
 
 #: Cells per thread of the reductions (shading adjoint, absorbing box).
@@ -136,18 +135,15 @@ class DifferentiablePropagation:
         if self.method == "bresenham":
             wp.launch(kb.bresenham_deposit, dim=(nl, ds.n_rays),
                       inputs=[transmission, ds.shape_vec, ds.light_cells, ds.ray_ends, ds.all_rays, wp.int64(1)],
-                      outputs=[blackboard.transmittance_fixed, blackboard.count], device=dev, record_tape=False)
+                      outputs=[blackboard.records], device=dev, record_tape=False)
         else:
             wp.launch(ke.exact_gather, dim=(nl, n),
                       inputs=[extinction, ds.shape_vec, ds.light_positions, wp.vec3i(*box_lo), wp.vec3i(*box_hi),
                               ds.all_cells, self.samples, ds.jitter],
-                      outputs=[blackboard.transmittance_fixed, blackboard.count], device=dev, record_tape=False)
+                      outputs=[blackboard.records], device=dev, record_tape=False)
         per_light = wp.empty((nl, n), dtype=wp.vec3, device=dev, requires_grad=requires_grad)
         shading = wp.empty(n, dtype=wp.vec3, device=dev, requires_grad=requires_grad)
-        wp.launch(ks.shade, dim=n,
-                  inputs=[blackboard.transmittance_fixed, blackboard.count, ds.shape_vec, ds.light_positions64,
-                          radiance, ds.light_falloff, self.weight],
-                  outputs=[per_light, shading], device=dev, record_tape=False)
+        launch_shade(ds, blackboard, radiance, self.weight, per_light, shading, record_tape=False)
         return ForwardState(absorption, transmission, extinction, box_lo, box_hi, radiance, blackboard, per_light,
                             shading)
 
@@ -205,7 +201,7 @@ class DifferentiablePropagation:
         has_pl = per_light_grad is not None
         plg = per_light_grad if has_pl else wp.zeros((1, 1), dtype=wp.vec3, device=dev)
         wp.launch(ka.shade_adjoint, dim=(nl, (n + CHUNK - 1) // CHUNK),
-                  inputs=[bb.transmittance_fixed, bb.count, ds.shape_vec, ds.light_positions64, state.radiance,
+                  inputs=[bb.records, ds.shape_vec, ds.light_positions64, state.radiance,
                           ds.light_falloff, self.weight, shading_grad, plg, int(has_pl), CHUNK],
                   outputs=[value_grad, rad_grad, falloff_pos], device=dev, record_tape=False)
         if absorption_grad is None and not want_position:
@@ -222,7 +218,7 @@ class DifferentiablePropagation:
         wp.launch(ka.exact_adjoint, dim=(nl, n),
                   inputs=[state.extinction, ds.shape_vec, ds.light_positions, wp.vec3i(*state.box_lo),
                           wp.vec3i(*state.box_hi), wp.vec3i(*grad_lo), wp.vec3i(*grad_hi), ds.all_cells, self.samples,
-                          ds.jitter, bb.transmittance_fixed, value_grad, int(want_position)],
+                          ds.jitter, bb.records, value_grad, int(want_position)],
                   outputs=[sigma_grad, pos_cells], device=dev, record_tape=False)
         if absorption_grad is not None:
             wp.launch(ka.accumulate_absorption_grad, dim=n, inputs=[sigma_grad, state.transmission, 1],

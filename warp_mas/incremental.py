@@ -675,7 +675,7 @@ class Propagator:
         bb = self._blackboard
         if bb.n_lights == 1:
             return bb
-        return SimpleNamespace(transmittance_fixed=bb.transmittance_fixed[l:l + 1], count=bb.count[l:l + 1])
+        return SimpleNamespace(records=bb.records[l:l + 1])
 
     def _field_of(self, absorption_rows: np.ndarray) -> np.ndarray:
         if self.method == "bresenham":
@@ -686,12 +686,12 @@ class Propagator:
         """Total of the blackboard's ray counts (every deposit adds or removes one)."""
         bb = self._blackboard
         if not self.device.is_cuda:  # a view of the host array: NumPy's sum is the fastest here
-            return int(bb.count.numpy().sum(dtype=np.int64))
+            return int(bb.records.numpy()[..., 3].sum(dtype=np.int64))
         threads = min(bb.n_cells, 4096)
         per_thread = -(-bb.n_cells // threads)
         block_stride, item_stride = (1, threads) if self.device.is_cuda else (per_thread, 1)
         total = wp.zeros(1, dtype=wp.int64, device=self.device)
-        wp.launch(ka.sum_counts, dim=(bb.n_lights, threads), inputs=[bb.count, per_thread, block_stride, item_stride],
+        wp.launch(ka.sum_counts, dim=(bb.n_lights, threads), inputs=[bb.records, per_thread, block_stride, item_stride],
                   outputs=[total], device=self.device)
         return int(total.numpy()[0])
 
@@ -800,7 +800,7 @@ class Propagator:
                 if rays.shape[0]:
                     wp.launch(ka.bresenham_update, dim=rays.shape[0],
                               inputs=[old_field, new_field, ds.shape_vec, l, ds.light_cells, ds.ray_ends, rays],
-                              outputs=[bb.transmittance_fixed, bb.count, steps], device=self.device)
+                              outputs=[bb.records, steps], device=self.device)
             n_old, n_new, walked = (int(v) for v in steps.numpy())
             work = n_old + n_new
             self._count_total += n_new - n_old
@@ -879,7 +879,7 @@ class Propagator:
         weight = 1.0 / ds.n_lights if self.combine == "mean" else 1.0
         lo, hi = window
         wp.launch(ka.shade_window, dim=n_window,
-                  inputs=[bb.transmittance_fixed, bb.count, ds.shape_vec, wp.vec3i(*lo),
+                  inputs=[bb.records, ds.shape_vec, wp.vec3i(*lo),
                           wp.vec3i(*np.subtract(hi, lo)), ds.light_positions64, ds.light_radiance, ds.light_falloff,
                           weight],
                   outputs=[per_light, shading], device=self.device)

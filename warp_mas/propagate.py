@@ -53,7 +53,7 @@ def cast_bresenham(dscene: DeviceScene, blackboard: Blackboard, ray_ids: wp.arra
         kb.bresenham_deposit,
         dim=(dscene.n_lights, ray_ids.shape[0]),
         inputs=[dscene.transmission, dscene.shape_vec, dscene.light_cells, dscene.ray_ends, ray_ids, wp.int64(sign)],
-        outputs=[blackboard.transmittance_fixed, blackboard.count],
+        outputs=[blackboard.records],
         device=dscene.device,
     )
 
@@ -67,8 +67,24 @@ def cast_exact(dscene: DeviceScene, blackboard: Blackboard, cell_ids: wp.array, 
         dim=(dscene.n_lights, cell_ids.shape[0]),
         inputs=[dscene.extinction, dscene.shape_vec, dscene.light_positions, dscene.box_lo, dscene.box_hi, cell_ids,
                 int(samples), dscene.jitter],
-        outputs=[blackboard.transmittance_fixed, blackboard.count],
+        outputs=[blackboard.records],
         device=dscene.device,
+    )
+
+
+def launch_shade(dscene: DeviceScene, blackboard: Blackboard, radiance: wp.array, weight: float, per_light: wp.array,
+                 shading: wp.array, record_tape: bool = True):
+    """Launch the shading reduction: a row of cells per thread on the CPU, a cell on a GPU."""
+    nz, ny, nx = dscene.shape3
+    span = ks.row_span(dscene.device, nx)
+    wp.launch(
+        ks.shade,
+        dim=(nz, ny, (nx + span - 1) // span),
+        inputs=[blackboard.records, dscene.shape_vec, dscene.light_positions64,
+                radiance, dscene.light_falloff, float(weight), span],
+        outputs=[per_light, shading],
+        device=dscene.device,
+        record_tape=record_tape,
     )
 
 
@@ -84,14 +100,7 @@ def shade(dscene: DeviceScene, blackboard: Blackboard, combine: str, per_light=N
     if shading is None:
         shading = wp.empty(dscene.n_cells, dtype=wp.vec3, device=dscene.device)
     weight = 1.0 / (n_lights_total or dscene.n_lights) if combine == "mean" else 1.0
-    wp.launch(
-        ks.shade,
-        dim=dscene.n_cells,
-        inputs=[blackboard.transmittance_fixed, blackboard.count, dscene.shape_vec, dscene.light_positions64,
-                dscene.light_radiance, dscene.light_falloff, weight],
-        outputs=[per_light, shading],
-        device=dscene.device,
-    )
+    launch_shade(dscene, blackboard, dscene.light_radiance, weight, per_light, shading)
     return per_light, shading
 
 
@@ -159,7 +168,7 @@ def propagate_combined(dscene: DeviceScene, method: str, combine: str, samples: 
     """The combined shading only, lights propagated in batches whose blackboard fits
     ``batch_bytes``. Returns ``(shading, work)``."""
     batch_bytes = BATCH_BYTES if batch_bytes is None else batch_bytes
-    per_cell = 3 * 8 + 4 + 3 * 4  # blackboard entry and per-light value
+    per_cell = 4 * 8 + 3 * 4  # blackboard record and per-light value
     batch = int(max(1, min(dscene.n_lights, batch_bytes // max(1, dscene.n_cells * per_cell))))
     _ = dscene.transmission if method == "bresenham" else dscene.extinction  # shared by the batches
     total = wp.zeros(dscene.n_cells, dtype=wp.vec3, device=dscene.device)

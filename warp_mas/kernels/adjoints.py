@@ -32,9 +32,9 @@ boundary crossing ``s_b = (v - p_i) / d_i`` (``d = q - p``); with ``u = d/|d|``,
 
 import warp as wp
 
-from .bresenham import FIXED_SCALE
+from .records import mean_transmittance, record_count, record_sum, vec4l
 from .exact import axis_step, optical_depth, sample_point, cell_of
-from .shading import MIN_DISTANCE, falloff_factor, mean_transmittance
+from .shading import MIN_DISTANCE, falloff_factor
 
 #: Extinction that stands for an opaque cell (``warp_mas.device_scene.OPAQUE_EXTINCTION``).
 OPAQUE_SIGMA = wp.constant(1.0e30)
@@ -148,8 +148,7 @@ def falloff_gradient(code: int, p: wp.vec3d, q: wp.vec3d) -> wp.vec3d:
 
 @wp.kernel(enable_backward=False)
 def shade_adjoint(
-    transmittance_sum: wp.array2d(dtype=wp.vec3l),
-    ray_count: wp.array2d(dtype=wp.int32),
+    records: wp.array2d(dtype=vec4l),
     shape: wp.vec3i,
     light_positions: wp.array(dtype=wp.vec3d),
     light_radiance: wp.array(dtype=wp.vec3),
@@ -183,14 +182,14 @@ def shade_adjoint(
         h = wp.vec3d(shading_grad[c]) * weight
         if has_per_light != 0:
             h = h + wp.vec3d(per_light_grad[l, c])
-        count = ray_count[l, c]
+        count = record_count(records[l, c])
         if count == 0:
             value_grad[l, c] = wp.vec3(0.0)
             continue
         cell = cell_of(c, shape)
         centre = wp.vec3d(wp.float64(cell[0]) + half, wp.float64(cell[1]) + half, wp.float64(cell[2]) + half)
         f = falloff_factor(code, p, centre)
-        t = mean_transmittance(transmittance_sum[l, c], count)
+        t = mean_transmittance(records[l, c])
         value_grad[l, c] = wp.vec3(wp.cw_mul(h, rad) * (f / wp.float64(count)))
         ht = wp.cw_mul(h, t)
         rg += ht * f
@@ -457,7 +456,7 @@ def exact_adjoint(
     cell_ids: wp.array(dtype=wp.int32),
     samples: int,
     jitter: wp.vec3,
-    transmittance_sum: wp.array2d(dtype=wp.vec3l),
+    records: wp.array2d(dtype=vec4l),
     value_grad: wp.array2d(dtype=wp.vec3),
     want_position: int,
     sigma_grad: wp.array(dtype=wp.vec3),
@@ -482,10 +481,7 @@ def exact_adjoint(
         q = sample_point(cell, c, j, samples, jitter)
         tr = wp.vec3(0.0)
         if samples == 1:
-            ts = transmittance_sum[l, c]
-            inv = wp.float64(1.0) / wp.float64(FIXED_SCALE)
-            tr = wp.vec3(float(wp.float64(ts[0]) * inv), float(wp.float64(ts[1]) * inv),
-                         float(wp.float64(ts[2]) * inv))
+            tr = wp.vec3(record_sum(records[l, c]))
         else:
             tau = optical_depth(sigma, shape, box_lo, box_hi, p, q)
             tr = wp.vec3(wp.exp(-tau[0]), wp.exp(-tau[1]), wp.exp(-tau[2]))

@@ -28,7 +28,8 @@ Why the tests are conservative:
 
 import warp as wp
 
-from .bresenham import bresenham_start, bresenham_step, cell_index, to_fixed
+from .bresenham import bresenham_start, bresenham_step, cell_index
+from .records import to_record, vec4l
 from .exact import clip_to_box
 from .shading import shade_cell
 
@@ -179,8 +180,7 @@ def bresenham_update(
     light_cells: wp.array(dtype=wp.vec3i),
     ray_ends: wp.array(dtype=wp.vec3i),
     ray_ids: wp.array(dtype=wp.int32),
-    transmittance_sum: wp.array2d(dtype=wp.vec3l),
-    ray_count: wp.array2d(dtype=wp.int32),
+    records: wp.array2d(dtype=vec4l),
     steps: wp.array(dtype=wp.int64),
 ):
     """Replace the contribution of ray ``ray_ids[r]`` of light ``light``: what it deposited under
@@ -204,30 +204,25 @@ def bresenham_update(
     n_old = wp.int64(0)
     n_new = wp.int64(0)
     walked = wp.int64(0)
-    zero = wp.vec3l(wp.int64(0), wp.int64(0), wp.int64(0))
+    zero = vec4l(wp.int64(0))
     for _step in range(n + 1):
         c = cell_index(p, shape)
         walked += wp.int64(1)
         delta = zero
-        dcount = int(0)
         if alive_old == 1:
             t_old = wp.cw_mul(t_old, old_transmission[c])
-            delta = delta - to_fixed(t_old)
-            dcount -= 1
+            delta = delta - to_record(t_old)
             n_old += wp.int64(1)
             if t_old[0] == 0.0 and t_old[1] == 0.0 and t_old[2] == 0.0:
                 alive_old = 0
         if alive_new == 1:
             t_new = wp.cw_mul(t_new, new_transmission[c])
-            delta = delta + to_fixed(t_new)
-            dcount += 1
+            delta = delta + to_record(t_new)
             n_new += wp.int64(1)
             if t_new[0] == 0.0 and t_new[1] == 0.0 and t_new[2] == 0.0:
                 alive_new = 0
-        if delta[0] != wp.int64(0) or delta[1] != wp.int64(0) or delta[2] != wp.int64(0):
-            wp.atomic_add(transmittance_sum, light, c, delta)
-        if dcount != 0:
-            wp.atomic_add(ray_count, light, c, wp.int32(dcount))
+        if delta[0] != wp.int64(0) or delta[1] != wp.int64(0) or delta[2] != wp.int64(0) or delta[3] != wp.int64(0):
+            wp.atomic_add(records, light, c, delta)
         if alive_old == 0 and alive_new == 0:
             break
         p, e = bresenham_step(p, e, d, s, n)
@@ -251,25 +246,24 @@ def fill_uint8(ids: wp.array(dtype=wp.int32), value: wp.uint8, out: wp.array(dty
 
 
 @wp.kernel(enable_backward=False)
-def sum_counts(count: wp.array2d(dtype=wp.int32), per_thread: int, block_stride: int, item_stride: int,
+def sum_counts(records: wp.array2d(dtype=vec4l), per_thread: int, block_stride: int, item_stride: int,
                total: wp.array(dtype=wp.int64)):
-    """``total[0] += sum(count)``. Thread ``(l, t)`` sums ``per_thread`` entries of row ``l``,
+    """``total[0] +=`` the sum of the records' counts. Thread ``(l, t)`` sums ``per_thread`` entries of row ``l``,
     ``t * block_stride + i * item_stride``: contiguous blocks on the CPU (``item_stride = 1``),
     interleaved (coalesced) on a GPU (``block_stride = 1``, ``item_stride`` = thread count)."""
     l, t = wp.tid()
     s = wp.int64(0)
-    n = count.shape[1]
+    n = records.shape[1]
     for i in range(per_thread):
         c = t * block_stride + i * item_stride
         if c < n:
-            s += wp.int64(count[l, c])
+            s += records[l, c][3]
     wp.atomic_add(total, 0, s)
 
 
 @wp.kernel(enable_backward=False)
 def shade_window(
-    transmittance_sum: wp.array2d(dtype=wp.vec3l),
-    ray_count: wp.array2d(dtype=wp.int32),
+    records: wp.array2d(dtype=vec4l),
     shape: wp.vec3i,
     window_lo: wp.vec3i,
     window_shape: wp.vec3i,
@@ -286,5 +280,5 @@ def shade_window(
     z = window_lo[0] + k / (window_shape[1] * window_shape[2])
     y = window_lo[1] + (k / window_shape[2]) % window_shape[1]
     x = window_lo[2] + k % window_shape[2]
-    shade_cell(transmittance_sum, ray_count, shape, (z * shape[1] + y) * shape[2] + x, light_positions,
-               light_radiance, light_falloff, combine_weight, per_light, shading)
+    shade_cell(records, shape, z, y, x, light_positions, light_radiance, light_falloff,
+               combine_weight, per_light, shading)

@@ -9,25 +9,14 @@ keeps an error term ``e_i = 2|d_i| - n``; at each step an axis moves when ``e_i 
 for two axes this is the textbook algorithm (``D = 2dy - dx``; ``if D > 0: y += 1; D -= 2dx``;
 ``D += 2dy``). A ray visits ``n + 1`` cells, its start and end cells included.
 
-The blackboard accumulators are fixed-point integers (see ``warp_mas.blackboard``), so that
-adding and later subtracting a ray's contribution is exact, and sums do not depend on the order
-in which rays arrive (deterministic on every device).
+The blackboard records are fixed-point integers (``warp_mas.kernels.records``), so that adding
+and later subtracting a ray's contribution is exact, and sums do not depend on the order in
+which rays arrive (deterministic on every device).
 """
 
 import warp as wp
 
-#: Fixed-point scale of the transmittance sums: 2**40.
-FIXED_SCALE = wp.constant(1099511627776.0)
-
-
-@wp.func
-def to_fixed(t: wp.vec3) -> wp.vec3l:
-    return wp.vec3l(
-        wp.int64(wp.float64(t[0]) * wp.float64(FIXED_SCALE) + wp.float64(0.5)),
-        wp.int64(wp.float64(t[1]) * wp.float64(FIXED_SCALE) + wp.float64(0.5)),
-        wp.int64(wp.float64(t[2]) * wp.float64(FIXED_SCALE) + wp.float64(0.5)),
-    )
-
+from .records import to_record, vec4l
 
 @wp.func
 def cell_index(p: wp.vec3i, shape: wp.vec3i) -> int:
@@ -71,8 +60,7 @@ def bresenham_deposit(
     ray_ends: wp.array(dtype=wp.vec3i),
     ray_ids: wp.array(dtype=wp.int32),
     sign: wp.int64,
-    transmittance_sum: wp.array2d(dtype=wp.vec3l),
-    ray_count: wp.array2d(dtype=wp.int32),
+    records: wp.array2d(dtype=vec4l),
 ):
     """Cast ray ``ray_ids[r]`` of light ``l`` for every launch index ``(l, r)``.
 
@@ -84,12 +72,10 @@ def bresenham_deposit(
     p = light_cells[l]
     d, s, n, e = bresenham_start(p, ray_ends[ray_ids[r]])
     t = wp.vec3(1.0, 1.0, 1.0)
-    count_sign = wp.int32(sign)
     for _step in range(n + 1):
         c = cell_index(p, shape)
         t = wp.cw_mul(t, transmission[c])
-        wp.atomic_add(transmittance_sum, l, c, to_fixed(t) * sign)
-        wp.atomic_add(ray_count, l, c, count_sign)
+        wp.atomic_add(records, l, c, to_record(t) * sign)
         if t[0] == 0.0 and t[1] == 0.0 and t[2] == 0.0:
             break
         p, e = bresenham_step(p, e, d, s, n)

@@ -13,7 +13,7 @@ A 2D grid runs as ``(1, ny, nx)`` with every point at ``z = 0.5``: no segment mo
 
 import warp as wp
 
-from .bresenham import to_fixed
+from .records import to_record, vec4l
 
 #: Golden-ratio based R2 sequence constants (Roberts 2018) for stratified sub-cell samples.
 R2_A1 = wp.constant(0.7548776662466927)
@@ -181,8 +181,7 @@ def exact_gather(
     cell_ids: wp.array(dtype=wp.int32),
     samples: int,
     jitter: wp.vec3,
-    transmittance_sum: wp.array2d(dtype=wp.vec3l),
-    ray_count: wp.array2d(dtype=wp.int32),
+    records: wp.array2d(dtype=vec4l),
 ):
     """For launch index ``(l, k)``: the transmittance from light ``l`` to cell ``cell_ids[k]``,
     summed over its sub-cell samples, stored (not added) in the blackboard."""
@@ -190,12 +189,11 @@ def exact_gather(
     c = cell_ids[k]
     cell = cell_of(c, shape)
     p = light_positions[l]
-    total = wp.vec3l(wp.int64(0), wp.int64(0), wp.int64(0))
+    total = vec4l(wp.int64(0))
     for j in range(samples):
         tau = optical_depth(sigma, shape, box_lo, box_hi, p, sample_point(cell, c, j, samples, jitter))
-        total += to_fixed(wp.vec3(wp.exp(-tau[0]), wp.exp(-tau[1]), wp.exp(-tau[2])))
-    transmittance_sum[l, c] = total
-    ray_count[l, c] = samples
+        total += to_record(wp.vec3(wp.exp(-tau[0]), wp.exp(-tau[1]), wp.exp(-tau[2])))
+    records[l, c] = total
 
 
 @wp.kernel(enable_backward=False)

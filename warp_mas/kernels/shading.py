@@ -8,7 +8,12 @@ sums, so the result does not depend on the order rays were deposited in.
 
 import warp as wp
 
-from .bresenham import FIXED_SCALE
+from .records import mean_transmittance, vec4l
+
+
+def row_span(device, nx: int) -> int:
+    """Cells per thread along x for the shading launch: a row on the CPU, one on a GPU."""
+    return nx if device.is_cpu else 1
 
 FALLOFF_CODES = {"none": 0, "inverse": 1, "inverse_square": 2}
 
@@ -28,20 +33,12 @@ def falloff_factor(code: int, p: wp.vec3d, q: wp.vec3d) -> wp.float64:
 
 
 @wp.func
-def mean_transmittance(tsum: wp.vec3l, count: int) -> wp.vec3d:
-    """Mean of the recorded transmittances, in float64 (the shading is rounded once, at the end)."""
-    if count == 0:
-        return wp.vec3d(wp.float64(0.0))
-    inv = wp.float64(1.0) / (wp.float64(FIXED_SCALE) * wp.float64(count))
-    return wp.vec3d(wp.float64(tsum[0]) * inv, wp.float64(tsum[1]) * inv, wp.float64(tsum[2]) * inv)
-
-
-@wp.func
 def shade_cell(
-    transmittance_sum: wp.array2d(dtype=wp.vec3l),
-    ray_count: wp.array2d(dtype=wp.int32),
+    records: wp.array2d(dtype=vec4l),
     shape: wp.vec3i,
-    c: int,
+    z: int,
+    y: int,
+    x: int,
     light_positions: wp.array(dtype=wp.vec3d),
     light_radiance: wp.array(dtype=wp.vec3),
     light_falloff: wp.array(dtype=wp.int32),
@@ -49,15 +46,13 @@ def shade_cell(
     per_light: wp.array2d(dtype=wp.vec3),
     shading: wp.array(dtype=wp.vec3),
 ):
-    """Cell ``c``'s hard shading per light and their weighted sum (float64 inside, rounded to
-    float32 once; light positions in float64 so that the falloff is exact)."""
-    z = c / (shape[1] * shape[2])
-    y = (c / shape[2]) % shape[1]
-    x = c % shape[2]
+    """Cell ``(z, y, x)``'s hard shading per light and their weighted sum (float64 inside,
+    rounded to float32 once; light positions in float64 so that the falloff is exact)."""
+    c = (z * shape[1] + y) * shape[2] + x
     centre = wp.vec3d(wp.float64(z) + wp.float64(0.5), wp.float64(y) + wp.float64(0.5), wp.float64(x) + wp.float64(0.5))
     total = wp.vec3d(wp.float64(0.0))
     for l in range(light_positions.shape[0]):
-        t = mean_transmittance(transmittance_sum[l, c], ray_count[l, c])
+        t = mean_transmittance(records[l, c])
         f = falloff_factor(light_falloff[l], light_positions[l], centre)
         value = wp.cw_mul(wp.vec3d(light_radiance[l]), t) * f
         per_light[l, c] = wp.vec3(value)
@@ -67,19 +62,23 @@ def shade_cell(
 
 @wp.kernel(enable_backward=False)
 def shade(
-    transmittance_sum: wp.array2d(dtype=wp.vec3l),
-    ray_count: wp.array2d(dtype=wp.int32),
+    records: wp.array2d(dtype=vec4l),
     shape: wp.vec3i,
     light_positions: wp.array(dtype=wp.vec3d),
     light_radiance: wp.array(dtype=wp.vec3),
     light_falloff: wp.array(dtype=wp.int32),
     combine_weight: float,
+    span: int,
     per_light: wp.array2d(dtype=wp.vec3),
     shading: wp.array(dtype=wp.vec3),
 ):
-    """Per cell: every light's hard shading and their combination."""
-    shade_cell(transmittance_sum, ray_count, shape, wp.tid(), light_positions, light_radiance, light_falloff,
-               combine_weight, per_light, shading)
+    """Every light's hard shading and their combination, for the ``span`` cells of row
+    ``(z, y)`` from ``x = k * span`` (a launch over ``(nz, ny, ceil(nx / span))``). A whole row
+    per thread keeps the CPU's per-thread cost small; one cell per thread suits a GPU."""
+    z, y, k = wp.tid()
+    for x in range(k * span, wp.min((k + 1) * span, shape[2])):
+        shade_cell(records, shape, z, y, x, light_positions, light_radiance, light_falloff,
+                   combine_weight, per_light, shading)
 
 
 @wp.kernel(enable_backward=False)
