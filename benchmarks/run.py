@@ -4,7 +4,9 @@
     python benchmarks/run.py                  # every case, 256^3 included
     python benchmarks/run.py --only propagate # one group: propagate, 3d, gradients, incremental, render
 
-Propagation rows: ``case``, ``impl`` (reference, numpy, warp-cpu, warp-cuda where a GPU exists),
+Propagation rows: ``case``, ``impl`` (reference, numpy, warp-cpu, warp-cuda where a GPU exists;
+``warp-cpu`` is the whole ``wm.propagate`` with shading and copies back, ``warp-cpu-blackboard``
+the propagation step alone, as the reference and NumPy rows measure it),
 ``grid``, ``lights``, ``method``, ``seconds`` (best of a few runs, after compilation), ``steps``
 (cells visited by all rays), ``steps_per_s``. Ratio rows (``"impl": "ratio"``) compare two
 implementations measured in this same run; ``target`` is the issue's goal.
@@ -102,6 +104,32 @@ def propagate_rows(scene: wm.Scene, case: str, method: str, repeats: int, extra_
     return {row["impl"]: row for row in rows}
 
 
+def blackboard_rows(scene: wm.Scene, case: str, repeats: int):
+    """The propagation step alone, as the NumPy baseline measures it: upload, blackboard, rays
+    (no shading reduction, no per-light result arrays, no copies back)."""
+    from warp_mas.blackboard import Blackboard
+    from warp_mas.device_scene import DeviceScene
+    from warp_mas.propagate import cast
+
+    rows = {}
+    for impl, device in warp_impls():
+        def run():
+            dscene = DeviceScene(scene, device)
+            board = Blackboard(dscene.n_lights, dscene.grid, dscene.device)
+            cast(dscene, board, "bresenham", 1)
+            wp.synchronize_device(dscene.device)
+            return board
+
+        run()
+        seconds, board = best_of(run, repeats)
+        steps = int(board.ray_count.sum())
+        row = dict(case=case, impl=f"{impl}-blackboard", grid=list(scene.shape), lights=len(scene.lights),
+                   method="bresenham", seconds=seconds, steps=steps, steps_per_s=steps / seconds)
+        emit(row)
+        rows[row["impl"]] = row
+    return rows
+
+
 def ratio(case: str, fast: dict, slow: dict, target: str, key="steps_per_s"):
     emit(dict(case=case, impl="ratio", of=f"{fast['impl']}/{slow['impl']}", metric=key,
               value=fast[key] / slow[key] if key == "steps_per_s" else slow[key] / fast[key], target=target))
@@ -119,13 +147,18 @@ def bench_propagate(quick: bool):
     scene = room_2d(512, 1)
     numpy_fn = ("numpy", lambda: bresenham_blackboard(scene.absorption, scene.light_positions, np.float32)[2])
     rows = propagate_rows(scene, "2d_512_1light", "bresenham", 5, [numpy_fn])
+    rows.update(blackboard_rows(scene, "2d_512_1light", 5))
     ratio("2d_512_1light", rows["warp-cpu"], ref_row, ">= 1000")
+    ratio("2d_512_1light", rows["warp-cpu-blackboard"], ref_row, ">= 1000")
     ratio("2d_512_1light", rows["warp-cpu"], rows["numpy"], ">= 10")
+    ratio("2d_512_1light", rows["warp-cpu-blackboard"], rows["numpy"], ">= 10")
 
     scene16 = room_2d(512, 16)
     numpy16 = ("numpy", lambda: bresenham_blackboard(scene16.absorption, scene16.light_positions, np.float32)[2])
     rows16 = propagate_rows(scene16, "2d_512_16lights", "bresenham", 3, [numpy16])
+    rows16.update(blackboard_rows(scene16, "2d_512_16lights", 3))
     ratio("2d_512_16lights", rows16["warp-cpu"], rows16["numpy"], ">= 10")
+    ratio("2d_512_16lights", rows16["warp-cpu-blackboard"], rows16["numpy"], ">= 10")
 
     big = room_2d(1024, 1)
     rows_big = propagate_rows(big, "2d_1024_1light", "bresenham", 5)
