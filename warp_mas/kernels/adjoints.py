@@ -32,6 +32,7 @@ boundary crossing ``s_b = (v - p_i) / d_i`` (``d = q - p``); with ``u = d/|d|``,
 
 import warp as wp
 
+from .bresenham import bresenham_start, bresenham_step, cell_index
 from .records import mean_transmittance, record_count, record_sum, vec4l
 from .exact import axis_step, optical_depth, sample_point, cell_of
 from .shading import MIN_DISTANCE, falloff_factor
@@ -222,24 +223,17 @@ def bresenham_adjoint(
     """Adjoint of ``bresenham.bresenham_deposit`` for launch index ``(l, r)`` (adds into
     ``absorption_grad``). Replays the traversal of the forward, including its early stop."""
     l, r = wp.tid()
-    end = ray_ends[ray_ids[r]]
     p = light_cells[l]
-    d = wp.vec3i(wp.abs(end[0] - p[0]), wp.abs(end[1] - p[1]), wp.abs(end[2] - p[2]))
-    s = wp.vec3i(wp.sign(end[0] - p[0]), wp.sign(end[1] - p[1]), wp.sign(end[2] - p[2]))
-    n = wp.max(wp.max(d[0], d[1]), d[2])
+    d, s, n, e_start = bresenham_start(p, ray_ends[ray_ids[r]])
 
     # pass 1: S = sum_j g_j t_j along the ray, in float64
-    e0 = 2 * d[0] - n
-    e1 = 2 * d[1] - n
-    e2 = 2 * d[2] - n
-    z = p[0]
-    y = p[1]
-    x = p[2]
+    q = p
+    e = e_start
     t = wp.vec3(1.0, 1.0, 1.0)
     total = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
     active = int(0)
     for _step in range(n + 1):
-        c = (z * shape[1] + y) * shape[2] + x
+        c = cell_index(q, shape)
         t = wp.cw_mul(t, transmission[c])
         gc = value_grad[l, c]
         if gc[0] != 0.0 or gc[1] != 0.0 or gc[2] != 0.0:
@@ -248,35 +242,20 @@ def bresenham_adjoint(
                           wp.float64(gc[2]) * wp.float64(t[2]))
         if t[0] == 0.0 and t[1] == 0.0 and t[2] == 0.0:
             break
-        if e0 > 0:
-            z += s[0]
-            e0 -= 2 * n
-        if e1 > 0:
-            y += s[1]
-            e1 -= 2 * n
-        if e2 > 0:
-            x += s[2]
-            e2 -= 2 * n
-        e0 += 2 * d[0]
-        e1 += 2 * d[1]
-        e2 += 2 * d[2]
+        q, e = bresenham_step(q, e, d, s, n)
     if active == 0:
         return
 
     # pass 2: replay with the running prefix; opaque channels take the division-free branch
-    e0 = 2 * d[0] - n
-    e1 = 2 * d[1] - n
-    e2 = 2 * d[2] - n
-    z = p[0]
-    y = p[1]
-    x = p[2]
+    q = p
+    e = e_start
     t = wp.vec3(1.0, 1.0, 1.0)
     prefix = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
     bypass = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
     bypass_sum = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
     opaque_cell = wp.vec3i(-1, -1, -1)
     for _step in range(n + 1):
-        c = (z * shape[1] + y) * shape[2] + x
+        c = cell_index(q, shape)
         tr = transmission[c]
         gc = value_grad[l, c]
         t_prev = t
@@ -297,18 +276,7 @@ def bresenham_adjoint(
         wp.atomic_add(absorption_grad, c, grad)
         if t[0] == 0.0 and t[1] == 0.0 and t[2] == 0.0:
             break
-        if e0 > 0:
-            z += s[0]
-            e0 -= 2 * n
-        if e1 > 0:
-            y += s[1]
-            e1 -= 2 * n
-        if e2 > 0:
-            x += s[2]
-            e2 -= 2 * n
-        e0 += 2 * d[0]
-        e1 += 2 * d[1]
-        e2 += 2 * d[2]
+        q, e = bresenham_step(q, e, d, s, n)
     for ch in range(3):
         if opaque_cell[ch] >= 0:
             wp.atomic_add(absorption_grad, opaque_cell[ch], channel_vec(ch, float(-bypass_sum[ch])))
