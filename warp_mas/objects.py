@@ -281,58 +281,47 @@ class Box(_Shape):
         return replace(self, min=_shift(self.min, offset), max=_shift(self.max, offset))
 
 
+class _Ball(_Shape):
+    """Cells whose centres lie within ``radius`` of ``center``: a disk in 2D, a sphere in 3D."""
+
+    def __post_init__(self):
+        name = type(self).__name__
+        object.__setattr__(self, "center", _position(self.center, f"{name}.center", self.ndim))
+        object.__setattr__(self, "radius", _radius(self.radius, f"{name}.radius"))
+        object.__setattr__(self, "material", as_material(self.material, f"{name}.material"))
+
+    def bounds(self):
+        c = np.array(self.center)
+        return c - self.radius, c + self.radius
+
+    def _covers(self, centres):
+        d2 = sum((c - p) ** 2 for c, p in zip(centres, self.center))
+        return d2 <= self.radius ** 2
+
+    def _moved(self, offset):
+        return replace(self, center=_shift(self.center, offset))
+
+
 @dataclass(frozen=True)
-class Disk(_Shape):
+class Disk(_Ball):
     """2D disk: cells whose centres lie within ``radius`` of ``center`` (``(y, x)``)."""
 
     center: tuple[float, float]
     radius: float
     material: tuple[float, float, float] = OPAQUE
 
-    def __post_init__(self):
-        object.__setattr__(self, "center", _position(self.center, "Disk.center", 2))
-        object.__setattr__(self, "radius", _radius(self.radius, "Disk.radius"))
-        object.__setattr__(self, "material", as_material(self.material, "Disk.material"))
-
     ndim = 2
-
-    def bounds(self):
-        c = np.array(self.center)
-        return c - self.radius, c + self.radius
-
-    def _covers(self, centres):
-        d2 = sum((c - p) ** 2 for c, p in zip(centres, self.center))
-        return d2 <= self.radius ** 2
-
-    def _moved(self, offset):
-        return replace(self, center=_shift(self.center, offset))
 
 
 @dataclass(frozen=True)
-class Sphere(_Shape):
+class Sphere(_Ball):
     """3D ball: cells whose centres lie within ``radius`` of ``center`` (``(z, y, x)``)."""
 
     center: tuple[float, float, float]
     radius: float
     material: tuple[float, float, float] = OPAQUE
 
-    def __post_init__(self):
-        object.__setattr__(self, "center", _position(self.center, "Sphere.center", 3))
-        object.__setattr__(self, "radius", _radius(self.radius, "Sphere.radius"))
-        object.__setattr__(self, "material", as_material(self.material, "Sphere.material"))
-
     ndim = 3
-
-    def bounds(self):
-        c = np.array(self.center)
-        return c - self.radius, c + self.radius
-
-    def _covers(self, centres):
-        d2 = sum((c - p) ** 2 for c, p in zip(centres, self.center))
-        return d2 <= self.radius ** 2
-
-    def _moved(self, offset):
-        return replace(self, center=_shift(self.center, offset))
 
 
 @dataclass(frozen=True)
