@@ -162,7 +162,7 @@ def test_half_clamps_instead_of_inf(tmp_path):
     ({}, {"shading": np.zeros((4, 5, 2), np.float32)}, r"result.shading.*\(4, 5, 2\)"),
     ({}, {"shading": np.zeros((4,), np.float32)}, "result.shading"),
     ({}, {"per_light": np.zeros((2, 4, 5, 3), np.float32)}, "result.per_light"),
-    ({}, {"per_light": None}, "per_light"),
+    ({"per_light": True}, {"per_light": None}, "per_light"),
     ({}, {"voxel_size": -1.0}, "result.voxel_size"),
     ({}, {"origin": (1.0,)}, "result.origin"),
     ({}, {"samples": 0}, "result.samples"),
@@ -248,3 +248,15 @@ def test_image_exr_round_trip(tmp_path):
     with pytest.raises(ValueError, match="image"):
         write_image_exr(tmp_path / "bad.exr", image[..., :2])
     assert not (tmp_path / "bad.exr").exists()
+
+
+def test_combined_only_results_write_without_layers(tmp_path):
+    import warp_mas as wm
+
+    scene = wm.Scene(np.full((4, 5, 6, 3), 0.1, np.float32), [wm.PointLight((1, 2, 3)), wm.PointLight((3, 1, 1))])
+    result = wm.propagate(scene, device="cpu", per_light=False)
+    data = read_exr(wm.write_exr(tmp_path / "combined.exr", result))
+    np.testing.assert_array_equal(data.shading, result.shading)
+    assert data.per_light is None
+    with pytest.raises(ValueError, match="per_light"):
+        wm.write_exr(tmp_path / "layers.exr", result, per_light=True)

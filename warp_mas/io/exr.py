@@ -237,7 +237,7 @@ def _part_header(attrs: dict, compression: str, extra: dict | None = None) -> di
     return header
 
 
-def write_exr(path, result, *, per_light: bool = True, half: bool = False, compression: str = "zip") -> Path:
+def write_exr(path, result, *, per_light: bool | None = None, half: bool = False, compression: str = "zip") -> Path:
     """Write a shading result to an OpenEXR file, atomically.
 
     Parameters
@@ -247,7 +247,8 @@ def write_exr(path, result, *, per_light: bool = True, half: bool = False, compr
     result : warp_mas.result.Result
         A 2D or 3D result; only ``shading``, ``per_light`` and the metadata fields are used.
     per_light : bool, optional
-        Also write each light's hard shading as a layer ``lightNNN``.
+        Also write each light's hard shading as a layer ``lightNNN``. Default: when the result
+        has them (``propagate(..., per_light=False)`` keeps only the combined shading).
     half : bool, optional
         Store float16 (values clamped to ``+-65504`` instead of overflowing to inf) instead of
         float32. Half is about 2x smaller and loses precision.
@@ -271,6 +272,8 @@ def write_exr(path, result, *, per_light: bool = True, half: bool = False, compr
     if not isinstance(compression, str) or compression.lower() not in COMPRESSIONS:
         raise ValueError(f"compression must be one of {tuple(COMPRESSIONS)}, got {compression!r}")
     compression = compression.lower()
+    if per_light is None:
+        per_light = getattr(result, "per_light", None) is not None
     per_light = _check_flag(per_light, "per_light")
     half = _check_flag(half, "half")
 
