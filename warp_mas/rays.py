@@ -27,18 +27,24 @@ def volume_positions(positions, ndim: int, dtype=np.float32) -> np.ndarray:
 def boundary_cells(grid: tuple[int, ...]) -> np.ndarray:
     """Every cell on the grid's boundary (edges in 2D, the six faces in 3D), once each.
 
-    Returns an ``(n_rays, 3)`` int32 array of ``(z, y, x)`` indices in raster order: the ray
-    targets of the Bresenham method. In 2D the z index is 0.
+    Returns an ``(n_rays, 3)`` int32 array of ``(z, y, x)`` indices: the ray targets of the
+    Bresenham method. In 2D the z index is 0. The cells come face by face (low then high side of
+    axis 0, then of axis 1, ...), each face in raster order without the cells an earlier face
+    took, so that consecutive rays end next to each other and walk through the same cache lines.
     """
     grid = tuple(int(n) for n in grid)
-    mask = np.zeros(grid, dtype=bool)
+    taken = np.zeros(grid, dtype=bool)
+    faces = []
     for axis, n in enumerate(grid):
-        index = [slice(None)] * len(grid)
-        index[axis] = 0
-        mask[tuple(index)] = True
-        index[axis] = n - 1
-        mask[tuple(index)] = True
-    cells = np.argwhere(mask).astype(np.int32)
+        for side in sorted({0, n - 1}):
+            face = np.zeros(grid, dtype=bool)
+            index = [slice(None)] * len(grid)
+            index[axis] = side
+            face[tuple(index)] = True
+            face &= ~taken
+            taken |= face
+            faces.append(np.argwhere(face))
+    cells = np.concatenate(faces).astype(np.int32)
     if len(grid) == 2:
         cells = np.concatenate([np.zeros((len(cells), 1), np.int32), cells], axis=1)
     return np.ascontiguousarray(cells)
