@@ -17,10 +17,11 @@ class Result:
     ----------
     shading : ndarray of float32, shape ``grid + (3,)``
         Linear HDR RGB per cell: the lights' hard shadings combined by ``combine``.
-    per_light : ndarray of float32, shape ``(n_lights,) + grid + (3,)``
-        Each light's own hard shading.
-    blackboard : Blackboard
-        The per-light, per-cell ray data the propagation wrote.
+    per_light : ndarray of float32, shape ``(n_lights,) + grid + (3,)``, or None
+        Each light's own hard shading (None after ``propagate(..., per_light=False)``).
+    blackboard : Blackboard or None
+        The per-light, per-cell ray data the propagation wrote (None after
+        ``per_light=False``; a ``Propagator``'s results share its live blackboard).
     method, combine : str
         How it was computed.
     lights : list of PointLight
@@ -31,6 +32,9 @@ class Result:
         Sub-cell samples per cell (``method="exact"``); 1 for Bresenham.
     stats : dict
         ``seconds``, ``work`` (cells visited by all rays), ``full`` and the like.
+
+    On the CPU ``shading`` and ``per_light`` are views of the Warp arrays the shading kernel
+    wrote, which stay available as ``device_shading`` and ``device_per_light``.
     """
 
     shading: np.ndarray
