@@ -14,7 +14,8 @@ from warp_mas.animate import animate, format_frame
 from warp_mas.io.exr import read_exr
 from warp_mas.scenefile import loads_scene
 
-DEVICE = "cpu"
+from devices import DEVICE
+
 
 SCENE_2D = """
 name = "rolling"

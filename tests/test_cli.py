@@ -10,6 +10,8 @@ import pytest
 from warp_mas.cli import main
 from warp_mas.io import read_exr
 
+from devices import DEVICE
+
 SCENES = Path(__file__).resolve().parent.parent / "scenes"
 PAPER_SCENES = sorted(SCENES.glob("paper_fig*.toml"))
 
@@ -22,7 +24,7 @@ def test_paper_scenes_are_bundled():
 
 @pytest.mark.parametrize("scene", PAPER_SCENES, ids=lambda p: p.stem)
 def test_render_every_paper_scene(scene, tmp_path, capsys):
-    assert main(["render", str(scene), "-o", str(tmp_path), "--device", "cpu"]) == 0
+    assert main(["render", str(scene), "-o", str(tmp_path), "--device", DEVICE]) == 0
     out = capsys.readouterr().out
     exr, png = tmp_path / f"{scene.stem}.exr", tmp_path / f"{scene.stem}.png"
     assert exr.is_file() and png.is_file()
@@ -37,14 +39,14 @@ def test_render_every_paper_scene(scene, tmp_path, capsys):
 def test_compare(scene, tmp_path):
     from PIL import Image
 
-    assert main(["compare", str(SCENES / scene), "-o", str(tmp_path), "--device", "cpu"]) == 0
+    assert main(["compare", str(SCENES / scene), "-o", str(tmp_path), "--device", DEVICE]) == 0
     image = Image.open(tmp_path / scene.replace(".toml", "_compare.png"))
     assert image.width > 2 * image.height  # three panels side by side
 
 
 def test_exact_method_from_the_command_line(tmp_path):
     assert main(["render", str(SCENES / "paper_fig08_rays16.toml"), "-o", str(tmp_path), "--method", "exact",
-                 "--samples", "4", "--device", "cpu"]) == 0
+                 "--samples", "4", "--device", DEVICE]) == 0
     assert read_exr(tmp_path / "paper_fig08_rays16.exr").metadata["samples"] == 4
 
 
@@ -86,7 +88,7 @@ def test_failure_while_writing_leaves_nothing(tmp_path, monkeypatch):
 
     monkeypatch.setattr(preview, "write_png", broken)
     out = tmp_path / "out"
-    assert main(["render", str(SCENES / "paper_fig08_rays16.toml"), "-o", str(out), "--device", "cpu"]) == 2
+    assert main(["render", str(SCENES / "paper_fig08_rays16.toml"), "-o", str(out), "--device", DEVICE]) == 2
     assert not out.exists()
 
 
@@ -94,7 +96,7 @@ def test_animate_writes_frames_and_a_gif(tmp_path, capsys):
     from PIL import Image
 
     scene = SCENES / "anim_sliding_glass.toml"
-    assert main(["animate", str(scene), "-o", str(tmp_path), "--device", "cpu", "--frames", "4"]) == 0
+    assert main(["animate", str(scene), "-o", str(tmp_path), "--device", DEVICE, "--frames", "4"]) == 0
     out = capsys.readouterr().out
     assert len(list(tmp_path.glob("anim_sliding_glass_*.exr"))) == 4
     gif = Image.open(tmp_path / "anim_sliding_glass.gif")
@@ -118,7 +120,7 @@ def test_view_renders_every_3d_scene(tmp_path):
 
         if load_scene(scene).ndim != 3:
             continue
-        assert main(["view", str(scene), "-o", str(tmp_path), "--device", "cpu"]) == 0
+        assert main(["view", str(scene), "-o", str(tmp_path), "--device", DEVICE]) == 0
         image = np.asarray(Image.open(tmp_path / f"{scene.stem}_view.png"))
         assert image.std() > 5, f"{scene.stem}: a blank view"
         assert (tmp_path / f"{scene.stem}_view.exr").is_file()

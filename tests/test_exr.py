@@ -13,6 +13,8 @@ import warp_mas
 from warp_mas.io import ExrData, atomic_path, atomic_write, read_exr, write_exr
 from warp_mas.io.exr import HALF_MAX
 from warp_mas.result import Result
+
+from devices import DEVICE
 from warp_mas.scene import PointLight
 
 
@@ -254,7 +256,7 @@ def test_combined_only_results_write_without_layers(tmp_path):
     import warp_mas as wm
 
     scene = wm.Scene(np.full((4, 5, 6, 3), 0.1, np.float32), [wm.PointLight((1, 2, 3)), wm.PointLight((3, 1, 1))])
-    result = wm.propagate(scene, device="cpu", per_light=False)
+    result = wm.propagate(scene, device=DEVICE, per_light=False)
     data = read_exr(wm.write_exr(tmp_path / "combined.exr", result))
     np.testing.assert_array_equal(data.shading, result.shading)
     assert data.per_light is None

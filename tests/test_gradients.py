@@ -23,7 +23,8 @@ from warp_mas.gradients import DifferentiablePropagation, absorption_array, shad
 from warp_mas.numpy_baseline import bresenham_blackboard
 from warp_mas.reference.exact import ExactReference, exact_shading
 
-DEVICE = "cpu"
+from devices import DEVICE
+
 TOL = 1e-3
 
 

@@ -16,7 +16,8 @@ from warp_mas.kernels import affected as ka
 from warp_mas.objects import Box, Disk, Sphere, rasterize
 from warp_mas.propagate import cast_bresenham, shade
 
-DEVICE = "cpu"
+from devices import DEVICE
+
 METHODS = ["bresenham", "exact"]
 MATERIALS = [(1.0, 1.0, 1.0), (0.4, 0.4, 0.4), (0.9, 0.3, 0.05), (0.05, 0.6, 0.6), (1.0, 0.2, 0.0)]
 

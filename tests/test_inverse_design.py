@@ -7,7 +7,7 @@ import pytest
 
 from warp_mas.inverse_design import optimize_absorption, shadow_example_2d, shadow_example_3d
 
-DEVICE = "cpu"
+from devices import DEVICE
 
 
 @pytest.mark.parametrize("example,shape,method", [

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+from devices import DEVICE
+
 nbformat = pytest.importorskip("nbformat")
 nbclient = pytest.importorskip("nbclient")
 pytest.importorskip("ipykernel")
@@ -44,7 +46,7 @@ def test_notebook_is_stored_clear(path):
 def test_notebook_runs_small(path, monkeypatch):
     # Kernel specs inside this environment take precedence over per-user ones.
     monkeypatch.setenv("JUPYTER_PREFER_ENV_PATH", "1")
-    env = dict(os.environ, WARP_MAS_NOTEBOOK_SIZE="small", MPLBACKEND="Agg", WARP_MAS_DEVICE="cpu")
+    env = dict(os.environ, WARP_MAS_NOTEBOOK_SIZE="small", MPLBACKEND="Agg", WARP_MAS_DEVICE=DEVICE)
     nb = nbformat.read(path, as_version=4)
     client = nbclient.NotebookClient(nb, timeout=CELL_TIMEOUT, kernel_name="python3",
                                      resources={"metadata": {"path": str(NOTEBOOKS)}})

@@ -13,7 +13,7 @@ from warp_mas.io.nvdb import LUMINANCE_WEIGHTS
 from warp_mas.result import Result
 from warp_mas.scene import PointLight
 
-DEVICE = "cpu"
+from devices import DEVICE
 
 
 def make_result(shape, seed=0, **fields) -> Result:

@@ -8,7 +8,7 @@ import warp_mas as wm
 from warp_mas.lights import line_lights
 from warp_mas.rays import cell_centres
 
-DEVICE = "cpu"
+from devices import DEVICE
 
 
 @pytest.mark.parametrize("shape, light", [((40, 56), (3.3, 20.7)), ((24, 20, 28), (2.2, 10.6, 5.1))])

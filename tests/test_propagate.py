@@ -9,7 +9,7 @@ import warp_mas as wm
 from warp_mas.numpy_baseline import bresenham_blackboard
 from warp_mas.reference import reference_propagate
 
-DEVICE = "cpu"
+from devices import DEVICE, GPUS
 
 
 def random_scene(seed, shape, n_lights, falloffs=("none", "inverse", "inverse_square")):
@@ -256,3 +256,18 @@ def test_lights_in_batches_give_the_combined_shading(method, monkeypatch):
     assert combined.per_light is None and combined.blackboard is None
     np.testing.assert_allclose(combined.shading, full.shading, rtol=1e-6, atol=1e-7)
     assert combined.stats["work"] == full.stats["work"]
+
+
+@pytest.mark.skipif(not GPUS, reason="no CUDA device")
+@pytest.mark.parametrize("gpu", GPUS)
+def test_same_result_on_every_device(gpu):
+    """Fixed-point records make Bresenham bit-identical across devices; the exact march's sums
+    may round differently (fused multiply-adds on the GPU)."""
+    scene = random_scene(21, (10, 12, 14), 3)
+    cpu = wm.propagate(scene, method="bresenham", device="cpu")
+    other = wm.propagate(scene, method="bresenham", device=gpu)
+    np.testing.assert_array_equal(other.blackboard.records.numpy(), cpu.blackboard.records.numpy())
+    np.testing.assert_allclose(other.shading, cpu.shading, rtol=1e-6, atol=1e-7)  # FMA in the reduction
+    cpu = wm.propagate(scene, method="exact", samples=4, device="cpu")
+    other = wm.propagate(scene, method="exact", samples=4, device=gpu)
+    np.testing.assert_allclose(other.shading, cpu.shading, rtol=1e-5, atol=1e-6)

@@ -8,7 +8,8 @@ import pytest
 import warp_mas as wm
 from warp_mas.render import Camera, render_view
 
-DEVICE = "cpu"
+from devices import DEVICE
+
 BLACK = (0.0, 0.0, 0.0)
 
 

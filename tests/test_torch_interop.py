@@ -11,7 +11,7 @@ import warp_mas as wm  # noqa: E402
 from warp_mas.gradients import DifferentiablePropagation, vjp  # noqa: E402
 from warp_mas.torch_interop import propagate_torch  # noqa: E402
 
-DEVICE = "cpu"
+from devices import DEVICE
 
 
 def make_scene(rng, grid):
