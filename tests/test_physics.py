@@ -2,6 +2,7 @@
 lights (similar triangles), and anti-aliasing that converges to a high-resolution reference."""
 
 import numpy as np
+import warp as wp
 import pytest
 
 import warp_mas as wm
@@ -110,3 +111,34 @@ def test_anti_aliasing_error_falls_with_samples():
         errors.append(float(np.abs(res.shading - reference).mean()))
     assert errors[0] > errors[1] > errors[2] > errors[3], errors
     assert errors[3] < 0.25 * errors[0], errors
+
+
+@pytest.mark.parametrize("samples", [1, 3])
+def test_exact_march_skips_empty_bricks_without_changing_the_result(samples):
+    """Jumping across bricks of empty cells only skips additions of 0: the result equals a
+    march that visits every cell, on a sparse scene with objects across bricks, up to the
+    rounding of the crossing times (a jump adds ``k * td`` where the walk adds ``td`` k times)."""
+    from warp_mas.blackboard import Blackboard
+    from warp_mas.device_scene import DeviceScene
+    from warp_mas.propagate import cast_exact, shade
+
+    rng = np.random.default_rng(3)
+    shape = (37, 29, 45)
+    grid = np.zeros(shape + (3,), np.float32)
+    for _ in range(12):  # small boxes scattered over many bricks, some opaque, some tinted
+        lo = rng.integers(0, np.array(shape) - 4)
+        size = rng.integers(1, 5, size=3)
+        grid[lo[0]:lo[0] + size[0], lo[1]:lo[1] + size[1], lo[2]:lo[2] + size[2]] = rng.choice(
+            [1.0, 0.3, 0.05]) * rng.uniform(0.2, 1.0, 3)
+    lights = [wm.PointLight((36.2, 3.3, 40.1)), wm.PointLight((0.4, 28.5, 0.7))]
+    scene = wm.Scene(grid, lights)
+    skipping = wm.propagate(scene, method="exact", samples=samples, device=DEVICE)
+    assert 0 < skipping.device_shading.shape[0]
+    every_cell = DeviceScene(scene, DEVICE)
+    assert 0 in every_cell.bricks.numpy(), "the scene should have empty bricks"
+    every_cell._bricks = wp.ones_like(every_cell.bricks)  # pretend every brick is occupied
+    board = Blackboard(2, scene.shape, every_cell.device)
+    cast_exact(every_cell, board, every_cell.all_cells, samples)
+    _, shading = shade(every_cell, board, "mean")
+    np.testing.assert_array_equal(skipping.blackboard.records.numpy()[..., 3], board.records.numpy()[..., 3])
+    np.testing.assert_allclose(skipping.shading, shading.numpy().reshape(skipping.shading.shape), rtol=1e-5, atol=1e-6)

@@ -50,6 +50,16 @@ def absorbing_box(absorption: np.ndarray) -> tuple[tuple[int, int, int], tuple[i
     return tuple(lo), tuple(hi)
 
 
+def make_bricks(extinction: wp.array, shape3, device) -> wp.array:
+    """The brick occupancy of an extinction field (flat ``(n_cells,)`` vec3) on ``device``."""
+    from .kernels.exact import brick_count, mark_bricks
+
+    bricks = wp.zeros(brick_count(shape3), dtype=wp.uint8, device=device)
+    wp.launch(mark_bricks, dim=tuple(shape3), inputs=[extinction, wp.vec3i(*shape3)], outputs=[bricks],
+              device=device, record_tape=False)
+    return bricks
+
+
 class DeviceScene:
     """Device arrays of a scene: absorption-derived grids, light data and ray targets."""
 
@@ -100,6 +110,7 @@ class DeviceScene:
         self._transmission = None
         self._extinction = None
         self._box = None
+        self._bricks = None
 
     @property
     def transmission(self) -> wp.array:
@@ -116,6 +127,14 @@ class DeviceScene:
             flat = self.absorption_np.reshape(self.n_cells, 3)
             self._extinction = wp.array(extinction_of(flat), dtype=wp.vec3, device=self.device)
         return self._extinction
+
+    @property
+    def bricks(self) -> wp.array:
+        """Per brick of 16**3 cells, 1 if any of them absorbs (``kernels.exact.mark_bricks``):
+        what lets the exact march jump across empty space."""
+        if self._bricks is None:
+            self._bricks = make_bricks(self.extinction, self.shape3, self.device)
+        return self._bricks
 
     @property
     def box_lo(self) -> wp.vec3i:

@@ -24,7 +24,7 @@ import numpy as np
 import warp as wp
 
 from .blackboard import Blackboard
-from .device_scene import DeviceScene
+from .device_scene import DeviceScene, make_bricks
 from .kernels import adjoints as ka
 from .kernels import bresenham as kb
 from .kernels import exact as ke
@@ -48,6 +48,7 @@ class ForwardState:
     blackboard: Blackboard
     per_light: wp.array
     shading: wp.array
+    bricks: wp.array | None = None  # exact mode: which bricks of cells absorb (the march skips the rest)
 
 
 class DifferentiablePropagation:
@@ -131,6 +132,7 @@ class DifferentiablePropagation:
         wp.launch(ka.materials, dim=n, inputs=[absorption], outputs=[transmission, extinction], device=dev,
                   record_tape=False)
         box_lo, box_hi = self._absorbing_box(absorption)
+        bricks = make_bricks(extinction, ds.shape3, dev) if self.method == "exact" else None
         blackboard = Blackboard(nl, self.grid, dev)
         if self.method == "bresenham":
             wp.launch(kb.bresenham_deposit, dim=(nl, ds.n_rays),
@@ -139,13 +141,13 @@ class DifferentiablePropagation:
         else:
             wp.launch(ke.exact_gather, dim=(nl, n),
                       inputs=[extinction, ds.shape_vec, ds.light_positions, wp.vec3i(*box_lo), wp.vec3i(*box_hi),
-                              ds.all_cells, self.samples, ds.jitter],
+                              bricks, ds.all_cells, self.samples, ds.jitter],
                       outputs=[blackboard.records], device=dev, record_tape=False)
         per_light = wp.empty((nl, n), dtype=wp.vec3, device=dev, requires_grad=requires_grad)
         shading = wp.empty(n, dtype=wp.vec3, device=dev, requires_grad=requires_grad)
         launch_shade(ds, blackboard, radiance, self.weight, per_light, shading, record_tape=False)
         return ForwardState(absorption, transmission, extinction, box_lo, box_hi, radiance, blackboard, per_light,
-                            shading)
+                            shading, bricks)
 
     def _absorbing_box(self, absorption: wp.array):
         big = np.iinfo(np.int32).max
@@ -217,7 +219,8 @@ class DifferentiablePropagation:
         pos_cells = wp.zeros((nl, n) if want_position else (1, 1), dtype=wp.vec3, device=dev)
         wp.launch(ka.exact_adjoint, dim=(nl, n),
                   inputs=[state.extinction, ds.shape_vec, ds.light_positions, wp.vec3i(*state.box_lo),
-                          wp.vec3i(*state.box_hi), wp.vec3i(*grad_lo), wp.vec3i(*grad_hi), ds.all_cells, self.samples,
+                          wp.vec3i(*state.box_hi), state.bricks, wp.vec3i(*grad_lo), wp.vec3i(*grad_hi),
+                          ds.all_cells, self.samples,
                           ds.jitter, bb.records, value_grad, int(want_position)],
                   outputs=[sigma_grad, pos_cells], device=dev, record_tape=False)
         if absorption_grad is not None:

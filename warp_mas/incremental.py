@@ -90,6 +90,7 @@ import warp as wp
 from .blackboard import Blackboard
 from .device_scene import DeviceScene, extinction_of, transmission_of
 from .kernels import affected as ka
+from .kernels.exact import BRICK_SIZE, brick_count
 from .propagate import cast_bresenham, cast_exact, exact_work, make_result, resolve_settings, shade
 from .result import Result
 from .scene import Scene, validate_absorption
@@ -346,6 +347,8 @@ class Propagator:
         self._box = ((0, 0, 0), (0, 0, 0))
         self._mask = None  # Bresenham: per-cell flags of the changed cells (zeros between frames)
         self._slice_counts = None  # exact: absorbing cells per z, y and x slice (keeps the box tight)
+        self._brick_counts = None  # exact: absorbing cells per brick (the march skips empty ones)
+        self._bricks = None
         self._blackboard = Blackboard(ds.n_lights, ds.grid, ds.device)
         cell_centres = ds.light_cells_np.astype(np.float64) + 0.5
         # where the shadow of a change starts: Bresenham rays start at the light cell's centre
@@ -424,7 +427,8 @@ class Propagator:
             "outputs": outputs,
             "rays_and_ids": static + (0 if self._mask is None else int(self._mask.capacity))
                             + (0 if self._slice_counts is None else
-                                      sum(int(c.nbytes) for c in self._slice_counts)),
+                                      sum(int(c.nbytes) for c in self._slice_counts)
+                                      + int(self._brick_counts.nbytes) + int(self._bricks.capacity)),
             "change_log": sum(r.nbytes for r in self._log),
         }
 
@@ -669,6 +673,7 @@ class Propagator:
         view.transmission = field_array
         view.extinction = field_array
         view.box_lo, view.box_hi = wp.vec3i(*self._box[0]), wp.vec3i(*self._box[1])
+        view.bricks = self._bricks
         return view
 
     def _board_view(self, l: int):
@@ -762,6 +767,9 @@ class Propagator:
             occupied = np.any(self._absorption > 0, axis=-1).reshape(self._shape3)
             self._slice_counts = [occupied.sum(axis=tuple(a for a in range(3) if a != axis)).astype(np.int64)
                                   for axis in range(3)]
+            self._brick_counts = np.zeros(brick_count(self._shape3), np.int64)
+            np.add.at(self._brick_counts, _brick_of(np.nonzero(occupied), self._shape3), 1)
+            self._upload_bricks()
             self._box = self._box_of_counts()
 
     def _run_full(self) -> dict:
@@ -866,6 +874,13 @@ class Propagator:
         for axis in range(3):
             np.add.at(self._slice_counts[axis], coords[axis], delta)
         self._box = self._box_of_counts()
+        np.add.at(self._brick_counts, _brick_of(coords, self._shape3), delta)
+        self._upload_bricks()
+
+    def _upload_bricks(self):
+        """Exact mode: the brick occupancy the march reads, from the per-brick counts (a new
+        array each time, like the field)."""
+        self._bricks = wp.array((self._brick_counts > 0).astype(np.uint8), dtype=wp.uint8, device=self.device)
 
     def _shade_window(self, window) -> int:
         ds, bb = self._dscene, self._blackboard
@@ -884,6 +899,13 @@ class Propagator:
                           weight],
                   outputs=[per_light, shading], device=self.device)
         return n_window
+
+
+def _brick_of(coords, shape3) -> np.ndarray:
+    """Flat brick index (``kernels.exact`` layout) of cells given as ``(z, y, x)`` index arrays."""
+    nb = [-(-n // BRICK_SIZE) for n in shape3]
+    z, y, x = (np.asarray(c, np.int64) // BRICK_SIZE for c in coords)
+    return (z * nb[1] + y) * nb[2] + x
 
 
 def _fresh_copy(array: wp.array) -> wp.array:

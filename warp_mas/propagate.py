@@ -65,7 +65,8 @@ def cast_exact(dscene: DeviceScene, blackboard: Blackboard, cell_ids: wp.array, 
     wp.launch(
         ke.exact_gather,
         dim=(dscene.n_lights, cell_ids.shape[0]),
-        inputs=[dscene.extinction, dscene.shape_vec, dscene.light_positions, dscene.box_lo, dscene.box_hi, cell_ids,
+        inputs=[dscene.extinction, dscene.shape_vec, dscene.light_positions, dscene.box_lo, dscene.box_hi,
+                dscene.bricks, cell_ids,
                 int(samples), dscene.jitter],
         outputs=[blackboard.records],
         device=dscene.device,
@@ -105,13 +106,22 @@ def shade(dscene: DeviceScene, blackboard: Blackboard, combine: str, per_light=N
 
 
 def exact_work(dscene: DeviceScene, cell_ids: np.ndarray | None, samples: int) -> int:
-    """Cells crossed by all exact-mode segments (one per light, cell and sample)."""
+    """Cells crossed by all exact-mode segments (one per light, cell and sample): the L1
+    distance from the light's cell to each cell, plus one. For the whole grid the sum separates
+    by axis, so it costs O(nz + ny + nx) per light."""
     shape3 = np.array(dscene.shape3)
-    cells = np.arange(dscene.n_cells) if cell_ids is None else np.asarray(cell_ids)
-    idx = np.stack(np.unravel_index(cells, dscene.shape3), axis=1)
     work = 0
+    if cell_ids is None:
+        n_cells = int(np.prod(shape3))
+        for lc in dscene.light_cells_np:
+            for axis in range(3):
+                steps = np.abs(np.arange(shape3[axis]) - lc[axis]).sum()
+                work += int(steps) * (n_cells // int(shape3[axis]))
+            work += n_cells
+        return work * int(samples)
+    idx = np.stack(np.unravel_index(np.asarray(cell_ids), dscene.shape3), axis=1)
     for lc in dscene.light_cells_np:
-        work += int(np.abs(idx - np.clip(lc, 0, shape3 - 1)).sum()) + len(cells)
+        work += int(np.abs(idx - np.clip(lc, 0, shape3 - 1)).sum()) + len(idx)
     return work * int(samples)
 
 
@@ -170,7 +180,7 @@ def propagate_combined(dscene: DeviceScene, method: str, combine: str, samples: 
     batch_bytes = BATCH_BYTES if batch_bytes is None else batch_bytes
     per_cell = 4 * 8 + 3 * 4  # blackboard record and per-light value
     batch = int(max(1, min(dscene.n_lights, batch_bytes // max(1, dscene.n_cells * per_cell))))
-    _ = dscene.transmission if method == "bresenham" else dscene.extinction  # shared by the batches
+    _ = dscene.transmission if method == "bresenham" else (dscene.extinction, dscene.bricks)  # shared by batches
     total = wp.zeros(dscene.n_cells, dtype=wp.vec3, device=dscene.device)
     part = wp.empty(dscene.n_cells, dtype=wp.vec3, device=dscene.device)
     per_light = wp.empty((batch, dscene.n_cells), dtype=wp.vec3, device=dscene.device)

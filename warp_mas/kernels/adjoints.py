@@ -419,6 +419,7 @@ def exact_adjoint(
     light_positions: wp.array(dtype=wp.vec3),
     box_lo: wp.vec3i,
     box_hi: wp.vec3i,
+    bricks: wp.array(dtype=wp.uint8),
     grad_lo: wp.vec3i,
     grad_hi: wp.vec3i,
     cell_ids: wp.array(dtype=wp.int32),
@@ -451,7 +452,7 @@ def exact_adjoint(
         if samples == 1:
             tr = wp.vec3(record_sum(records[l, c]))
         else:
-            tau = optical_depth(sigma, shape, box_lo, box_hi, p, q)
+            tau = optical_depth(sigma, shape, box_lo, box_hi, bricks, p, q)
             tr = wp.vec3(wp.exp(-tau[0]), wp.exp(-tau[1]), wp.exp(-tau[2]))
         w = -wp.cw_mul(gl, tr)
         if w[0] == 0.0 and w[1] == 0.0 and w[2] == 0.0:

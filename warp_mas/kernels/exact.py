@@ -11,6 +11,7 @@ differentiable (see WARP_NOTES.md) and makes the transmittance ``prod (1 - a) **
 A 2D grid runs as ``(1, ny, nx)`` with every point at ``z = 0.5``: no segment moves along z.
 """
 
+import numpy as np
 import warp as wp
 
 from .records import to_record, vec4l
@@ -24,6 +25,14 @@ R2_A3 = wp.constant(0.4301597090019468)
 DARK_DEPTH = wp.constant(104.0)
 #: What a walk that stopped early in the dark returns: large enough that ``exp(-tau)`` is 0.
 OPAQUE_DEPTH = wp.constant(1.0e30)
+
+#: Edge of the bricks of cells whose emptiness lets the march jump across them: 2**BRICK_SHIFT.
+#: Measured at 128^3 (one light, exact): 8 gave 1.1x, 16 gave 1.3x on a dense room and 2.5x on a
+#: nearly empty grid, 32 about the same on the room and 4x on the empty grid; 16 keeps the
+#: occupancy fine enough for scenes of many small objects.
+BRICK_SIZE = 16
+BRICK_SHIFT = wp.constant(4)
+BRICK = wp.constant(BRICK_SIZE)
 
 #: The crossing "time" of an axis that has no crossing left.
 NEVER = wp.constant(1.0e30)
@@ -57,19 +66,45 @@ def clip_to_box(p: wp.vec3, d: wp.vec3, lo: wp.vec3, hi: wp.vec3) -> wp.vec2:
 
 
 @wp.func
+def brick_room(c: int, s: int, n: int, left: int) -> int:
+    """Crossings along one axis that keep cell index ``c`` (moving by ``s``) inside its brick
+    of ``BRICK`` cells (the grid has ``n`` cells on that axis), at most ``left``."""
+    room = int(0)
+    if s > 0:
+        room = wp.min(((c >> BRICK_SHIFT) + 1) << BRICK_SHIFT, n) - 1 - c
+    elif s < 0:
+        room = c & (BRICK - 1)
+    return wp.min(room, left)
+
+
+@wp.func
+def crossings_before(tm: float, rate: float, t_exit: float, room: int) -> int:
+    """How many of the crossings ``tm, tm + 1/rate, ...`` come before ``t_exit``, at most
+    ``room`` (``rate`` is the crossings per unit of the segment parameter, ``|d_i|``)."""
+    if room == 0 or tm >= t_exit:
+        return 0
+    if t_exit >= NEVER:
+        return room
+    return int(wp.min(wp.ceil((t_exit - tm) * rate), float(room)))
+
+
+@wp.func
 def optical_depth(
     sigma: wp.array(dtype=wp.vec3),
     shape: wp.vec3i,
     box_lo: wp.vec3i,
     box_hi: wp.vec3i,
+    bricks: wp.array(dtype=wp.uint8),
     p: wp.vec3,
     q: wp.vec3,
 ) -> wp.vec3:
     """Integral of the extinction along the straight segment from ``p`` to ``q``.
 
     Only the part of the segment inside ``[box_lo, box_hi)`` (the cells that hold any
-    absorption) is walked: outside it the extinction is zero. Each axis steps exactly the
-    number of cell boundaries between the first and last cell, so the walk cannot leave the box.
+    absorption) is walked: outside it the extinction is zero. Inside, a brick of ``BRICK**3``
+    cells with no absorption (``bricks[b] == 0``, see ``device_scene.brick_occupancy``) is
+    crossed in one jump. Each axis steps exactly the number of cell boundaries between the
+    first and last cell, so the walk cannot leave the box, and a jump never leaves its brick.
     The march carries only index state and the additive ``tau``; nothing multiplies across
     iterations.
     """
@@ -94,7 +129,8 @@ def optical_depth(
     s2, tm2, td2 = axis_step(p[2], d[2], c2)
     stride0 = shape[1] * shape[2]
     stride1 = shape[2]
-    idx = c0 * stride0 + c1 * stride1 + c2
+    nb1 = (shape[1] + BRICK - 1) >> BRICK_SHIFT
+    nb2 = (shape[2] + BRICK - 1) >> BRICK_SHIFT
     # crossings left per axis; an axis with none left never moves again, so rounding at a
     # corner cannot walk the segment out of [start cell, end cell]
     r0 = wp.abs(e0 - c0)
@@ -110,13 +146,49 @@ def optical_depth(
     # past this optical depth (in units of the segment parameter) exp(-tau) is 0 in float32
     # in every channel, so the rest of the walk cannot change the result
     opaque = DARK_DEPTH / wp.length(d)
-    for _i in range(r0 + r1 + r2):
+    while r0 + r1 + r2 > 0:
         if tau[0] > opaque and tau[1] > opaque and tau[2] > opaque:
             return wp.vec3(OPAQUE_DEPTH)
+        if bricks[((c0 >> BRICK_SHIFT) * nb1 + (c1 >> BRICK_SHIFT)) * nb2 + (c2 >> BRICK_SHIFT)] == wp.uint8(0):
+            # an empty brick: take every crossing that stays inside it at once (they add 0)
+            m0 = brick_room(c0, s0, shape[0], r0)
+            m1 = brick_room(c1, s1, shape[1], r1)
+            m2 = brick_room(c2, s2, shape[2], r2)
+            x0 = NEVER
+            if r0 > m0:
+                x0 = tm0 + float(m0) * td0
+            x1 = NEVER
+            if r1 > m1:
+                x1 = tm1 + float(m1) * td1
+            x2 = NEVER
+            if r2 > m2:
+                x2 = tm2 + float(m2) * td2
+            t_exit = wp.min(wp.min(x0, x1), x2)
+            k0 = crossings_before(tm0, wp.abs(d[0]), t_exit, m0)
+            k1 = crossings_before(tm1, wp.abs(d[1]), t_exit, m1)
+            k2 = crossings_before(tm2, wp.abs(d[2]), t_exit, m2)
+            if k0 + k1 + k2 > 0:
+                c0 += s0 * k0
+                c1 += s1 * k1
+                c2 += s2 * k2
+                r0 -= k0
+                r1 -= k1
+                r2 -= k2
+                tm0 += float(k0) * td0
+                tm1 += float(k1) * td1
+                tm2 += float(k2) * td2
+                if r0 == 0:
+                    tm0 = NEVER
+                if r1 == 0:
+                    tm1 = NEVER
+                if r2 == 0:
+                    tm2 = NEVER
+                continue
+        idx = c0 * stride0 + c1 * stride1 + c2
         if tm0 < tm1 and tm0 < tm2:
             tau += sigma[idx] * wp.max(tm0 - t, 0.0)
             t = tm0
-            idx += s0 * stride0
+            c0 += s0
             r0 -= 1
             tm0 += td0
             if r0 == 0:
@@ -124,7 +196,7 @@ def optical_depth(
         elif tm1 < tm2:
             tau += sigma[idx] * wp.max(tm1 - t, 0.0)
             t = tm1
-            idx += s1 * stride1
+            c1 += s1
             r1 -= 1
             tm1 += td1
             if r1 == 0:
@@ -132,13 +204,30 @@ def optical_depth(
         else:
             tau += sigma[idx] * wp.max(tm2 - t, 0.0)
             t = tm2
-            idx += s2
+            c2 += s2
             r2 -= 1
             tm2 += td2
             if r2 == 0:
                 tm2 = NEVER
-    tau += sigma[idx] * wp.max(span[1] - t, 0.0)
+    tau += sigma[c0 * stride0 + c1 * stride1 + c2] * wp.max(span[1] - t, 0.0)
     return tau * wp.length(d)
+
+
+def brick_count(shape) -> int:
+    """Number of bricks covering a ``(nz, ny, nx)`` grid."""
+    return int(np.prod([-(-int(n) // BRICK_SIZE) for n in shape]))
+
+
+@wp.kernel(enable_backward=False)
+def mark_bricks(sigma: wp.array(dtype=wp.vec3), shape: wp.vec3i, bricks: wp.array(dtype=wp.uint8)):
+    """``bricks[b] = 1`` for each brick that holds a cell with any extinction (``bricks`` starts
+    at zeros; concurrent writes all store 1)."""
+    z, y, x = wp.tid()
+    e = sigma[(z * shape[1] + y) * shape[2] + x]
+    if e[0] > 0.0 or e[1] > 0.0 or e[2] > 0.0:
+        nb1 = (shape[1] + BRICK - 1) >> BRICK_SHIFT
+        nb2 = (shape[2] + BRICK - 1) >> BRICK_SHIFT
+        bricks[((z >> BRICK_SHIFT) * nb1 + (y >> BRICK_SHIFT)) * nb2 + (x >> BRICK_SHIFT)] = wp.uint8(1)
 
 
 @wp.func
@@ -178,6 +267,7 @@ def exact_gather(
     light_positions: wp.array(dtype=wp.vec3),
     box_lo: wp.vec3i,
     box_hi: wp.vec3i,
+    bricks: wp.array(dtype=wp.uint8),
     cell_ids: wp.array(dtype=wp.int32),
     samples: int,
     jitter: wp.vec3,
@@ -191,7 +281,7 @@ def exact_gather(
     p = light_positions[l]
     total = vec4l(wp.int64(0))
     for j in range(samples):
-        tau = optical_depth(sigma, shape, box_lo, box_hi, p, sample_point(cell, c, j, samples, jitter))
+        tau = optical_depth(sigma, shape, box_lo, box_hi, bricks, p, sample_point(cell, c, j, samples, jitter))
         total += to_record(wp.vec3(wp.exp(-tau[0]), wp.exp(-tau[1]), wp.exp(-tau[2])))
     records[l, c] = total
 
