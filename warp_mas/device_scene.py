@@ -1,7 +1,8 @@
 """A scene uploaded to a Warp device: the arrays every kernel reads.
 
 2D grids are lifted to one-cell-thick 3D slabs (``warp_mas.rays``) so that every kernel has one
-code path. Nothing here launches a kernel.
+code path. The grids are built on first use; the only kernel launched here marks the bricks of
+cells that absorb anything (for the exact march).
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import copy
 import numpy as np
 import warp as wp
 
+from .kernels.exact import brick_count, mark_bricks
 from .kernels.shading import FALLOFF_CODES
 from .rays import boundary_cells, light_cells, volume_positions, volume_shape
 from .scene import Scene
@@ -52,8 +54,6 @@ def absorbing_box(absorption: np.ndarray) -> tuple[tuple[int, int, int], tuple[i
 
 def make_bricks(extinction: wp.array, shape3, device) -> wp.array:
     """The brick occupancy of an extinction field (flat ``(n_cells,)`` vec3) on ``device``."""
-    from .kernels.exact import brick_count, mark_bricks
-
     bricks = wp.zeros(brick_count(shape3), dtype=wp.uint8, device=device)
     wp.launch(mark_bricks, dim=tuple(shape3), inputs=[extinction, wp.vec3i(*shape3)], outputs=[bricks],
               device=device, record_tape=False)
