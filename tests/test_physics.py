@@ -50,10 +50,10 @@ def test_opaque_box_umbra_in_3d(method):
 
 def penumbra_width_2d(width: float, method: str) -> tuple[int, float]:
     """Measured and predicted penumbra width on a receiver row under a line of lights."""
-    n, y_light, y_occ, x_edge, y_recv = 96, 2.5, 30.0, 40.0, 80
+    n, y_light, y_occ, x_edge, y_recv = 96, 2.5, 30, 40, 80
     grid = np.zeros((n, n, 3), np.float32)
-    grid[30:34, 40:] = 1.0  # occluder: its top-left corner (30, 40) shapes every shadow edge
-    lights = line_lights((y_light, 41.0), (y_light, 41.0 + width), count=33)  # all right of the edge
+    grid[y_occ:y_occ + 4, x_edge:] = 1.0  # its top-left corner (30, 40) shapes every shadow edge
+    lights = line_lights((y_light, x_edge + 1.0), (y_light, x_edge + 1.0 + width), count=33)  # right of the edge
     shading = wm.propagate(wm.Scene(grid, lights), method=method, device=DEVICE).shading[y_recv, :, 0]
     partial = int(np.count_nonzero((shading > 1e-6) & (shading < 1 - 1e-6)))
     k = (y_recv + 0.5 - y_light) / (y_occ - y_light)  # similar triangles
