@@ -12,31 +12,40 @@ from .propagate import propagate
 from .result import Result
 from .scene import EMPTY, OPAQUE, PointLight, Scene
 
-__all__ = ["__version__", "Blackboard", "EMPTY", "OPAQUE", "PointLight", "Result", "Scene", "propagate"]
+#: Names imported on first use (file formats, torch, rendering), so that ``import warp_mas``
+#: stays light: name -> (module, attribute).
+_LAZY = {
+    "load_scene": ("scenefile", "load_scene"),
+    "loads_scene": ("scenefile", "loads_scene"),
+    "write_exr": ("io.exr", "write_exr"),
+    "read_exr": ("io.exr", "read_exr"),
+    "write_nvdb": ("io.nvdb", "write_nvdb"),
+    "read_nvdb": ("io.nvdb", "read_nvdb"),
+    "vjp": ("gradients", "vjp"),
+    "shade_on_tape": ("gradients", "shade_on_tape"),
+    "absorption_array": ("gradients", "absorption_array"),
+    "DifferentiablePropagation": ("gradients", "DifferentiablePropagation"),
+    "propagate_torch": ("torch_interop", "propagate_torch"),
+    "optimize_absorption": ("inverse_design", "optimize_absorption"),
+    "Camera": ("render", "Camera"),
+    "render_view": ("render", "render_view"),
+    "Propagator": ("incremental", "Propagator"),
+}
+
+__all__ = ["__version__", "Blackboard", "EMPTY", "OPAQUE", "PointLight", "Result", "Scene", "propagate",
+           *sorted(_LAZY)]
 
 
 def __getattr__(name):
-    # Lazily import the parts that pull in file formats, torch or rendering, so that
-    # `import warp_mas` stays light.
-    lazy = {
-        "load_scene": ("scenefile", "load_scene"),
-        "write_exr": ("io.exr", "write_exr"),
-        "read_exr": ("io.exr", "read_exr"),
-        "write_nvdb": ("io.nvdb", "write_nvdb"),
-        "read_nvdb": ("io.nvdb", "read_nvdb"),
-        "vjp": ("gradients", "vjp"),
-        "shade_on_tape": ("gradients", "shade_on_tape"),
-        "absorption_array": ("gradients", "absorption_array"),
-        "DifferentiablePropagation": ("gradients", "DifferentiablePropagation"),
-        "propagate_torch": ("torch_interop", "propagate_torch"),
-        "optimize_absorption": ("inverse_design", "optimize_absorption"),
-        "Camera": ("render", "Camera"),
-        "render_view": ("render", "render_view"),
-        "Propagator": ("incremental", "Propagator"),
-    }
-    if name in lazy:
+    if name in _LAZY:
         import importlib
 
-        module, attr = lazy[name]
-        return getattr(importlib.import_module(f".{module}", __name__), attr)
+        module, attr = _LAZY[name]
+        value = getattr(importlib.import_module(f".{module}", __name__), attr)
+        globals()[name] = value
+        return value
     raise AttributeError(f"module 'warp_mas' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))
