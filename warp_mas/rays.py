@@ -7,6 +7,8 @@ A 2D grid ``(ny, nx)`` is computed as ``(1, ny, nx)``; a 2D position ``(y, x)`` 
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 
@@ -31,23 +33,28 @@ def boundary_cells(grid: tuple[int, ...]) -> np.ndarray:
     Bresenham method. In 2D the z index is 0. The cells come face by face (low then high side of
     axis 0, then of axis 1, ...), each face in raster order without the cells an earlier face
     took, so that consecutive rays end next to each other and walk through the same cache lines.
+    The work is proportional to the boundary, not the volume; the result is cached per shape
+    (read-only).
     """
-    grid = tuple(int(n) for n in grid)
-    taken = np.zeros(grid, dtype=bool)
+    return _boundary_cells(tuple(int(n) for n in grid))
+
+
+@functools.lru_cache(maxsize=16)
+def _boundary_cells(grid: tuple[int, ...]) -> np.ndarray:
     faces = []
     for axis, n in enumerate(grid):
+        # earlier axes' faces took their first and last index; later axes are whole
+        ranges = [np.arange(1, m - 1) if a < axis else np.arange(m) for a, m in enumerate(grid)]
         for side in sorted({0, n - 1}):
-            face = np.zeros(grid, dtype=bool)
-            index = [slice(None)] * len(grid)
-            index[axis] = side
-            face[tuple(index)] = True
-            face &= ~taken
-            taken |= face
-            faces.append(np.argwhere(face))
+            ranges[axis] = np.array([side])
+            mesh = np.meshgrid(*ranges, indexing="ij")
+            faces.append(np.stack([m.reshape(-1) for m in mesh], axis=1))
     cells = np.concatenate(faces).astype(np.int32)
     if len(grid) == 2:
         cells = np.concatenate([np.zeros((len(cells), 1), np.int32), cells], axis=1)
-    return np.ascontiguousarray(cells)
+    cells = np.ascontiguousarray(cells)
+    cells.flags.writeable = False
+    return cells
 
 
 def light_cells(positions, grid: tuple[int, ...]) -> np.ndarray:
