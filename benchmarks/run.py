@@ -2,7 +2,8 @@
 
     python benchmarks/run.py --quick          # under about two minutes on one CPU core
     python benchmarks/run.py                  # every case, 256^3 included
-    python benchmarks/run.py --only propagate # one group: propagate, 3d, gradients, incremental, render
+    python benchmarks/run.py --only propagate # one group: propagate, breakdown, 3d, gradients,
+                                              # incremental, render
 
 Propagation rows: ``case``, ``impl`` (reference, numpy, warp-cpu, warp-cuda where a GPU exists;
 ``warp-cpu`` is the whole ``wm.propagate`` with shading and copies back, ``warp-cpu-blackboard``
@@ -197,6 +198,31 @@ def bench_3d(quick: bool):
                   ns_per_voxel=seconds / n**3 * 1e9))
 
 
+def bench_breakdown(quick: bool):
+    """Where one ``wm.propagate`` of the 512^2 room spends its time, stage by stage (best of 20)."""
+    from warp_mas.blackboard import Blackboard
+    from warp_mas.device_scene import DeviceScene
+    from warp_mas.propagate import cast, shade
+
+    scene = room_2d(512, 1)
+    for impl, device in warp_impls():
+        wm.propagate(scene, device=device)
+        dscene = DeviceScene(scene, device)
+        board = Blackboard(1, dscene.grid, dscene.device)
+        outputs = shade(dscene, board, "mean")
+        stages = {
+            "upload (DeviceScene, 1 - a, ray targets)": lambda: (lambda d: (d.transmission, d.all_rays))(
+                DeviceScene(scene, device)),
+            "blackboard allocation": lambda: Blackboard(1, dscene.grid, dscene.device),
+            "rays (zero + deposit kernel)": lambda: (board.zero(), cast(dscene, board, "bresenham", 1)),
+            "shading kernel": lambda: shade(dscene, board, "mean", *outputs),
+            "whole propagate": lambda: wm.propagate(scene, device=device),
+        }
+        for stage, fn in stages.items():
+            seconds, _ = best_of(lambda: (fn(), wp.synchronize()), 20)
+            emit(dict(case="breakdown_2d_512_1light", impl=impl, stage=stage, seconds=seconds))
+
+
 def bench_module(name: str, quick: bool):
     import importlib
 
@@ -211,6 +237,7 @@ def bench_module(name: str, quick: bool):
 
 GROUPS = {
     "propagate": bench_propagate,
+    "breakdown": bench_breakdown,
     "3d": bench_3d,
     "gradients": lambda quick: bench_module("bench_gradients", quick),
     "incremental": lambda quick: bench_module("bench_incremental", quick),
