@@ -177,7 +177,7 @@ def bench_3d(quick: bool):
             for method in methods:
                 # 16 lights at 256^3 would hold a 7.5 GB blackboard: keep the combined shading only
                 per_light = not (n == 256 and n_lights == 16)
-                rows = propagate_rows(scene, f"3d_{n}_{n_lights}lights", method, 3 if n <= 64 else 1,
+                rows = propagate_rows(scene, f"3d_{n}_{n_lights}lights", method, {64: 3, 128: 2}.get(n, 1),
                                       per_light=per_light)
                 if n == 128 and n_lights == 1:
                     emit(dict(case=f"3d_128_1light_{method}", impl="check", metric="warp-cpu seconds",
