@@ -175,7 +175,7 @@ def bench_3d(quick: bool):
             methods = ("bresenham",) if quick and n == 128 and n_lights == 16 else ("bresenham", "exact")
             scene = medium_3d(n, n_lights)
             for method in methods:
-                # 16 lights at 256^3 would hold a 7.5 GB blackboard: keep the combined shading only
+                # 16 lights at 256^3 would hold a 8.6 GB blackboard: keep the combined shading only
                 per_light = not (n == 256 and n_lights == 16)
                 rows = propagate_rows(scene, f"3d_{n}_{n_lights}lights", method, {64: 3, 128: 2}.get(n, 1),
                                       per_light=per_light)
