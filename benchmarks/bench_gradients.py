@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 
 import numpy as np
 import warp as wp
@@ -24,18 +23,7 @@ import warp as wp
 import warp_mas as wm
 from warp_mas.gradients import DifferentiablePropagation
 
-
-def room_2d(n: int, n_lights: int) -> wm.Scene:
-    """Floor, opaque boxes, a tinted pane and a semi-opaque haze band; lights near the ceiling."""
-    a = np.zeros((n, n, 3), np.float32)
-    a[int(0.9 * n):, :] = 1.0
-    a[int(0.6 * n):int(0.9 * n), int(0.2 * n):int(0.3 * n)] = 1.0
-    a[int(0.5 * n):int(0.55 * n), int(0.45 * n):int(0.75 * n)] = (0.05, 0.6, 0.3)
-    a[int(0.3 * n):int(0.4 * n), int(0.6 * n):int(0.65 * n)] = 1.0
-    a[int(0.15 * n):int(0.2 * n), int(0.05 * n):int(0.95 * n)] = (0.01, 0.02, 0.03)
-    xs = np.linspace(0.3 * n, 0.7 * n, n_lights) if n_lights > 1 else [0.5 * n]
-    lights = [wm.PointLight((0.05 * n + 0.25, float(x) + 0.25)) for x in xs]
-    return wm.Scene(a, lights, name=f"room2d_{n}")
+from common import best_of, room_2d
 
 
 def medium_3d(n: int, n_lights: int) -> wm.Scene:
@@ -50,15 +38,6 @@ def medium_3d(n: int, n_lights: int) -> wm.Scene:
     ys = np.linspace(0.3 * n, 0.7 * n, side) if side > 1 else [0.5 * n]
     lights = [wm.PointLight((0.92 * n, float(yy) + 0.25, float(xx) + 0.25)) for yy in ys for xx in ys][:n_lights]
     return wm.Scene(a, lights, name=f"medium3d_{n}")
-
-
-def best_of(fn, repeats: int) -> tuple[float, object]:
-    best, out = float("inf"), None
-    for _ in range(repeats):
-        start = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - start)
-    return best, out
 
 
 def time_case(scene: wm.Scene, case: str, method: str, device: str, repeats: int, position: bool = False) -> dict:
@@ -94,7 +73,7 @@ def run(quick: bool = False, device: str = "cpu") -> list[dict]:
     """Rows for 2D 512^2 and 3D 64^3, both methods; ``quick``: one light and fewer repeats."""
     n_lights, repeats = (1, 2) if quick else (4, 3)
     rows = []
-    for scene, case in ((room_2d(512, n_lights), f"grad_2d_512_{n_lights}light"),
+    for scene, case in ((room_2d(512, n_lights, haze=True, light_offset=0.25), f"grad_2d_512_{n_lights}light"),
                         (medium_3d(64, n_lights), f"grad_3d_64_{n_lights}light")):
         for method in ("bresenham", "exact"):
             rows.append(time_case(scene, case, method, device, repeats))

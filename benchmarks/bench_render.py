@@ -19,13 +19,14 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
 import warp as wp
 
 import warp_mas as wm
 from warp_mas.render import Camera, ViewRenderer, render_view
+
+from common import best_of
 
 
 def make_scene(n: int) -> wm.Scene:
@@ -45,15 +46,6 @@ def make_scene(n: int) -> wm.Scene:
     return wm.Scene(absorption=a, lights=lights, name=f"bench_render_{n}")
 
 
-def best_of(fn, repeats: int) -> float:
-    best = float("inf")
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - start)
-    return best
-
-
 def run(quick: bool = False, device: str = "cpu") -> list[dict]:
     """Time the render; ``quick`` uses a 64^3 scene, a 128 x 128 image and fewer repeats."""
     n, size, repeats = (64, (128, 128), 2) if quick else (128, (512, 512), 3)
@@ -67,7 +59,7 @@ def run(quick: bool = False, device: str = "cpu") -> list[dict]:
     rows = []
 
     render_view(scene, result, camera, device=device)  # compile / load the kernel
-    seconds = best_of(lambda: render_view(scene, result, camera, device=device), repeats)
+    seconds, _ = best_of(lambda: render_view(scene, result, camera, device=device), repeats)
     rows.append(dict(case="render_view", impl="warp", grid=grid, image=image_label, seconds=seconds,
                      device=str(device), repeats=repeats))
 
@@ -79,7 +71,7 @@ def run(quick: bool = False, device: str = "cpu") -> list[dict]:
             wp.synchronize_device(device)
 
         launch()
-        seconds = best_of(launch, repeats)
+        seconds, _ = best_of(launch, repeats)
         rows.append(dict(case=case, impl="warp", grid=grid, image=image_label, seconds=seconds,
                          device=str(device), repeats=repeats))
     return rows

@@ -19,7 +19,6 @@ import argparse
 import json
 import os
 import sys
-import time
 
 import numpy as np
 
@@ -36,30 +35,11 @@ import warp_mas as wm  # noqa: E402
 from warp_mas.numpy_baseline import bresenham_blackboard  # noqa: E402
 from warp_mas.reference import reference_propagate  # noqa: E402
 
+from common import best_of, room_2d  # noqa: E402
+
 
 def emit(row: dict):
     print(json.dumps(row), flush=True)
-
-
-def best_of(fn, repeats: int) -> tuple[float, object]:
-    best, out = float("inf"), None
-    for _ in range(repeats):
-        start = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - start)
-    return best, out
-
-
-def room_2d(n: int, n_lights: int) -> wm.Scene:
-    """A 2D room: floor, a few opaque boxes, a semi-opaque tinted pane, lights near the ceiling."""
-    a = np.zeros((n, n, 3), np.float32)
-    a[int(0.9 * n):, :] = 1.0
-    a[int(0.6 * n):int(0.9 * n), int(0.2 * n):int(0.3 * n)] = 1.0
-    a[int(0.5 * n):int(0.55 * n), int(0.45 * n):int(0.75 * n)] = (0.05, 0.6, 0.3)
-    a[int(0.3 * n):int(0.4 * n), int(0.6 * n):int(0.65 * n)] = 1.0
-    xs = np.linspace(0.3 * n, 0.7 * n, n_lights) if n_lights > 1 else [0.5 * n]
-    lights = [wm.PointLight((0.05 * n, float(x))) for x in xs]
-    return wm.Scene(a, lights, name=f"room2d_{n}")
 
 
 def medium_3d(n: int, n_lights: int) -> wm.Scene:
