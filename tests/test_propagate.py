@@ -271,3 +271,12 @@ def test_same_result_on_every_device(gpu):
     cpu = wm.propagate(scene, method="exact", samples=4, device="cpu")
     other = wm.propagate(scene, method="exact", samples=4, device=gpu)
     np.testing.assert_allclose(other.shading, cpu.shading, rtol=1e-5, atol=1e-6)
+
+
+def test_grids_beyond_32_bit_cell_indices_are_refused(monkeypatch):
+    import warp_mas.scene as scene_module
+
+    monkeypatch.setattr(scene_module, "MAX_CELLS", 63)
+    wm.Scene(np.zeros((7, 9, 3), np.float32), [wm.PointLight((1, 1))])
+    with pytest.raises(ValueError, match="64 cells"):
+        wm.Scene(np.zeros((8, 8, 3), np.float32), [wm.PointLight((1, 1))])

@@ -19,6 +19,9 @@ OPAQUE = (1.0, 1.0, 1.0)
 
 FALLOFFS = ("none", "inverse", "inverse_square")
 
+#: The kernels index cells with 32-bit integers.
+MAX_CELLS = 2**31 - 1
+
 
 def _as_vector(value, length: int, field_name: str) -> tuple[float, ...]:
     """Return ``value`` as a tuple of ``length`` finite floats, or raise naming the field."""
@@ -173,6 +176,9 @@ def validate_absorption(absorption) -> np.ndarray:
         raise ValueError(f"absorption must have shape (ny, nx, 3) or (nz, ny, nx, 3), got {grid.shape}")
     if min(grid.shape[:-1]) < 1:
         raise ValueError(f"absorption must have at least one cell along each axis, got {grid.shape}")
+    if grid.size // 3 > MAX_CELLS:
+        raise ValueError(f"absorption has {grid.size // 3} cells, more than the {MAX_CELLS} that 32-bit cell "
+                         f"indices address, got shape {grid.shape}")
     if not np.all(np.isfinite(grid)):
         bad = tuple(int(i) for i in np.argwhere(~np.isfinite(grid))[0])
         raise ValueError(f"absorption must be finite, got {grid[bad]} at index {bad}")
