@@ -280,3 +280,13 @@ def test_grids_beyond_32_bit_cell_indices_are_refused(monkeypatch):
     wm.Scene(np.zeros((7, 9, 3), np.float32), [wm.PointLight((1, 1))])
     with pytest.raises(ValueError, match="64 cells"):
         wm.Scene(np.zeros((8, 8, 3), np.float32), [wm.PointLight((1, 1))])
+
+
+def test_one_light_shares_its_buffer_and_two_lights_do_not():
+    one = wm.propagate(random_scene(2, (6, 7), 1), device=DEVICE)
+    assert np.shares_memory(one.per_light, one.shading)
+    np.testing.assert_array_equal(one.per_light[0], one.shading)
+    two = wm.propagate(random_scene(2, (6, 7), 2), device=DEVICE)
+    assert not np.shares_memory(two.per_light, two.shading)
+    summed = wm.propagate(random_scene(2, (6, 7), 1), combine="sum", device=DEVICE)
+    np.testing.assert_array_equal(summed.per_light[0], summed.shading)

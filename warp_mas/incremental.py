@@ -564,8 +564,13 @@ class Propagator:
         return result
 
     def _result_arrays(self):
-        """Copies of the output buffers that the Result owns (its ``numpy()`` arrays)."""
-        return tuple(_fresh_copy(a) for a in self._outputs)
+        """Copies of the output buffers that the Result owns (its ``numpy()`` arrays). One
+        light's per-light and combined shading are one buffer (``propagate.shade``): one copy."""
+        per_light, shading = self._outputs
+        if per_light.ptr == shading.ptr:
+            copy = _fresh_copy(shading)
+            return copy.reshape(per_light.shape), copy
+        return _fresh_copy(per_light), _fresh_copy(shading)
 
     # ------------------------------------------------------------------ internals: changes
 

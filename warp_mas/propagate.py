@@ -96,11 +96,16 @@ def shade(dscene: DeviceScene, blackboard: Blackboard, combine: str, per_light=N
     ``n_lights_total`` is the number of lights the mean divides by when ``dscene`` holds only a
     batch of them (default: its own count).
     """
+    weight = 1.0 / (n_lights_total or dscene.n_lights) if combine == "mean" else 1.0
+    if per_light is None and shading is None and dscene.n_lights == 1 and weight == 1.0:
+        # one light: its hard shading is the combined shading, so both are one array (the
+        # kernel writes the same value through both names)
+        shading = wp.empty(dscene.n_cells, dtype=wp.vec3, device=dscene.device)
+        per_light = shading.reshape((1, dscene.n_cells))
     if per_light is None:
         per_light = wp.empty((dscene.n_lights, dscene.n_cells), dtype=wp.vec3, device=dscene.device)
     if shading is None:
         shading = wp.empty(dscene.n_cells, dtype=wp.vec3, device=dscene.device)
-    weight = 1.0 / (n_lights_total or dscene.n_lights) if combine == "mean" else 1.0
     launch_shade(dscene, blackboard, dscene.light_radiance, weight, per_light, shading)
     return per_light, shading
 

@@ -34,7 +34,9 @@ class Result:
         ``seconds``, ``work`` (cells visited by all rays), ``full`` and the like.
 
     On the CPU ``shading`` and ``per_light`` are views of the Warp arrays the shading kernel
-    wrote, which stay available as ``device_shading`` and ``device_per_light``.
+    wrote, which stay available as ``device_shading`` and ``device_per_light``. With a single
+    light (and so the same values), ``per_light[0]`` and ``shading`` share one buffer: copy
+    before changing one in place.
     """
 
     shading: np.ndarray
