@@ -284,9 +284,11 @@ def test_grids_beyond_32_bit_cell_indices_are_refused(monkeypatch):
 
 def test_one_light_shares_its_buffer_and_two_lights_do_not():
     one = wm.propagate(random_scene(2, (6, 7), 1), device=DEVICE)
-    assert np.shares_memory(one.per_light, one.shading)
+    assert one.device_per_light.ptr == one.device_shading.ptr
+    if DEVICE == "cpu":  # host results are views of the device arrays
+        assert np.shares_memory(one.per_light, one.shading)
     np.testing.assert_array_equal(one.per_light[0], one.shading)
     two = wm.propagate(random_scene(2, (6, 7), 2), device=DEVICE)
-    assert not np.shares_memory(two.per_light, two.shading)
+    assert two.device_per_light.ptr != two.device_shading.ptr
     summed = wm.propagate(random_scene(2, (6, 7), 1), combine="sum", device=DEVICE)
     np.testing.assert_array_equal(summed.per_light[0], summed.shading)
