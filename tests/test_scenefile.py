@@ -103,7 +103,8 @@ def test_paper_scenes_match_the_figures():
 
     s = load_scene(ROOT / "scenes/paper_fig16_diagonal17.toml")
     p = s.light_positions
-    assert len(p) == 17 and np.allclose(p[:, 0] - p[:, 1], p[0, 0] - p[0, 1])
+    step = np.diff(p, axis=0)  # evenly spaced on a 45-degree diagonal (either one)
+    assert len(p) == 17 and np.allclose(np.abs(step[:, 0]), np.abs(step[:, 1])) and np.allclose(step, step[0])
     assert set(np.unique(s.absorption)) <= {0.0, 1.0}
 
     assert len(load_scene(ROOT / "scenes/paper_fig17_soft50.toml").lights) == 50
