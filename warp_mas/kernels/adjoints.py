@@ -34,7 +34,7 @@ import warp as wp
 
 from .bresenham import bresenham_start, bresenham_step, cell_index
 from .records import mean_transmittance, record_count, record_sum, vec4l
-from .exact import axis_step, optical_depth, sample_point, cell_of
+from .exact import axis_step, cell_in_box, cell_of, clip_with_axes, optical_depth, sample_point
 from .shading import MIN_DISTANCE, falloff_factor
 
 #: Extinction that stands for an opaque cell (``warp_mas.device_scene.OPAQUE_EXTINCTION``).
@@ -286,31 +286,6 @@ def bresenham_adjoint(
 
 
 @wp.func
-def clip_with_axes(p: wp.vec3, d: wp.vec3, lo: wp.vec3, hi: wp.vec3):
-    """``exact.clip_to_box`` that also returns the axis of the entry and of the exit face
-    (-1 where the segment starts / ends inside the box)."""
-    t0 = float(0.0)
-    t1 = float(1.0)
-    ax0 = int(-1)
-    ax1 = int(-1)
-    for i in range(3):
-        if d[i] != 0.0:
-            a = (lo[i] - p[i]) / d[i]
-            b = (hi[i] - p[i]) / d[i]
-            near = wp.min(a, b)
-            far = wp.max(a, b)
-            if near > t0:
-                t0 = near
-                ax0 = i
-            if far < t1:
-                t1 = far
-                ax1 = i
-        elif p[i] < lo[i] or p[i] > hi[i]:
-            t0 = 2.0
-    return wp.vec2(t0, t1), ax0, ax1
-
-
-@wp.func
 def scatter_segment(
     sigma: wp.array(dtype=wp.vec3),
     shape: wp.vec3i,
@@ -336,21 +311,18 @@ def scatter_segment(
                                          wp.vec3(float(box_hi[0]), float(box_hi[1]), float(box_hi[2])))
     if span[0] >= span[1]:
         return zero
-    a = p + d * span[0]
-    b = p + d * span[1]
-    c0 = wp.clamp(int(wp.floor(a[0])), box_lo[0], box_hi[0] - 1)
-    c1 = wp.clamp(int(wp.floor(a[1])), box_lo[1], box_hi[1] - 1)
-    c2 = wp.clamp(int(wp.floor(a[2])), box_lo[2], box_hi[2] - 1)
-    e0 = wp.clamp(int(wp.floor(b[0])), box_lo[0], box_hi[0] - 1)
-    e1 = wp.clamp(int(wp.floor(b[1])), box_lo[1], box_hi[1] - 1)
-    e2 = wp.clamp(int(wp.floor(b[2])), box_lo[2], box_hi[2] - 1)
+    start = cell_in_box(p + d * span[0], box_lo, box_hi)
+    end = cell_in_box(p + d * span[1], box_lo, box_hi)
+    c0 = start[0]
+    c1 = start[1]
+    c2 = start[2]
     s0, tm0, td0 = axis_step(p[0], d[0], c0)
     s1, tm1, td1 = axis_step(p[1], d[1], c1)
     s2, tm2, td2 = axis_step(p[2], d[2], c2)
     # crossings left per axis: an axis that has made all of its crossings never moves again
-    k0 = wp.abs(e0 - c0)
-    k1 = wp.abs(e1 - c1)
-    k2 = wp.abs(e2 - c2)
+    k0 = wp.abs(end[0] - c0)
+    k1 = wp.abs(end[1] - c1)
+    k2 = wp.abs(end[2] - c2)
     if k0 == 0:
         tm0 = 1.0e30
     if k1 == 0:

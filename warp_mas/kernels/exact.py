@@ -49,20 +49,43 @@ def axis_step(p: float, d: float, cell: int):
 
 
 @wp.func
-def clip_to_box(p: wp.vec3, d: wp.vec3, lo: wp.vec3, hi: wp.vec3) -> wp.vec2:
+def clip_with_axes(p: wp.vec3, d: wp.vec3, lo: wp.vec3, hi: wp.vec3):
     """The part ``[t0, t1]`` of ``p + t d``, ``t`` in [0, 1], inside the box ``[lo, hi]``
-    (``t0 > t1`` when the segment misses it)."""
+    (``t0 > t1`` when the segment misses it), and the axis of the entry and of the exit face
+    (-1 where the segment starts / ends inside the box)."""
     t0 = float(0.0)
     t1 = float(1.0)
+    ax0 = int(-1)
+    ax1 = int(-1)
     for i in range(3):
         if d[i] != 0.0:
             a = (lo[i] - p[i]) / d[i]
             b = (hi[i] - p[i]) / d[i]
-            t0 = wp.max(t0, wp.min(a, b))
-            t1 = wp.min(t1, wp.max(a, b))
+            near = wp.min(a, b)
+            far = wp.max(a, b)
+            if near > t0:
+                t0 = near
+                ax0 = i
+            if far < t1:
+                t1 = far
+                ax1 = i
         elif p[i] < lo[i] or p[i] > hi[i]:
             t0 = 2.0
-    return wp.vec2(t0, t1)
+    return wp.vec2(t0, t1), ax0, ax1
+
+
+@wp.func
+def clip_to_box(p: wp.vec3, d: wp.vec3, lo: wp.vec3, hi: wp.vec3) -> wp.vec2:
+    """``clip_with_axes`` without the axes."""
+    span, _entry, _exit = clip_with_axes(p, d, lo, hi)
+    return span
+
+
+@wp.func
+def cell_in_box(x: wp.vec3, lo: wp.vec3i, hi: wp.vec3i) -> wp.vec3i:
+    """The cell holding point ``x``, clamped to the cells ``[lo, hi)``."""
+    return wp.vec3i(wp.clamp(int(wp.floor(x[0])), lo[0], hi[0] - 1), wp.clamp(int(wp.floor(x[1])), lo[1], hi[1] - 1),
+                    wp.clamp(int(wp.floor(x[2])), lo[2], hi[2] - 1))
 
 
 @wp.func
@@ -116,14 +139,11 @@ def optical_depth(
                        wp.vec3(float(box_hi[0]), float(box_hi[1]), float(box_hi[2])))
     if span[0] >= span[1]:
         return tau
-    a = p + d * span[0]
-    b = p + d * span[1]
-    c0 = wp.clamp(int(wp.floor(a[0])), box_lo[0], box_hi[0] - 1)
-    c1 = wp.clamp(int(wp.floor(a[1])), box_lo[1], box_hi[1] - 1)
-    c2 = wp.clamp(int(wp.floor(a[2])), box_lo[2], box_hi[2] - 1)
-    e0 = wp.clamp(int(wp.floor(b[0])), box_lo[0], box_hi[0] - 1)
-    e1 = wp.clamp(int(wp.floor(b[1])), box_lo[1], box_hi[1] - 1)
-    e2 = wp.clamp(int(wp.floor(b[2])), box_lo[2], box_hi[2] - 1)
+    start = cell_in_box(p + d * span[0], box_lo, box_hi)
+    end = cell_in_box(p + d * span[1], box_lo, box_hi)
+    c0 = start[0]
+    c1 = start[1]
+    c2 = start[2]
     s0, tm0, td0 = axis_step(p[0], d[0], c0)
     s1, tm1, td1 = axis_step(p[1], d[1], c1)
     s2, tm2, td2 = axis_step(p[2], d[2], c2)
@@ -133,9 +153,9 @@ def optical_depth(
     nb2 = (shape[2] + BRICK - 1) >> BRICK_SHIFT
     # crossings left per axis; an axis with none left never moves again, so rounding at a
     # corner cannot walk the segment out of [start cell, end cell]
-    r0 = wp.abs(e0 - c0)
-    r1 = wp.abs(e1 - c1)
-    r2 = wp.abs(e2 - c2)
+    r0 = wp.abs(end[0] - c0)
+    r1 = wp.abs(end[1] - c1)
+    r2 = wp.abs(end[2] - c2)
     if r0 == 0:
         tm0 = NEVER
     if r1 == 0:
