@@ -6,11 +6,20 @@ import numpy as np
 import pytest
 
 import warp_mas as wm
-from warp_mas.render import Camera, render_view
+from warp_mas.render import Camera
+from warp_mas.render import render_view as _render_view
 
 from devices import DEVICE
 
 BLACK = (0.0, 0.0, 0.0)
+
+
+def render_view(*args, **kw):
+    """One ray through each pixel centre (``samples=1``) and white surfaces (``colors=None``)
+    unless a test asks otherwise: these tests follow single rays exactly."""
+    kw.setdefault("samples", 1)
+    kw.setdefault("colors", None)
+    return _render_view(*args, **kw)
 
 
 def light(z, y, x, **kw):
@@ -229,7 +238,7 @@ def test_camera_from_scene_table():
     camera = Camera.from_scene(scene)
     assert camera == Camera(position=(3, -10, 2), look_at=(2, 2, 2), up=(1, 0, 0), fov_deg=30.0, size=(20, 30))
     partial = Camera.from_scene(scene.replace(camera={"position": [3.0, -10.0, 2.0]}))
-    assert partial.look_at == (2.0, 2.0, 2.0) and partial.size == (256, 256)
+    assert partial.look_at == (2.0, 2.0, 2.0) and partial.size == (512, 512)
     only_size = Camera.from_scene(scene.replace(camera={"size": [10, 40]}))
     assert only_size.size == (10, 40)
 
@@ -269,7 +278,7 @@ def test_default_camera_frames_the_grid():
     a[8:12, 13:17, 18:22] = 1.0  # a small box at the grid centre
     scene = wm.Scene(absorption=a, lights=[light(18.5, 15.0, 20.0)])
     camera = Camera.from_scene(scene)
-    assert camera.size == (256, 256) and camera.up == (1.0, 0.0, 0.0)
+    assert camera.size == (512, 512) and camera.up == (1.0, 0.0, 0.0)
     pos = np.array(camera.position)
     assert not np.all((pos >= 0) & (pos <= shape))               # outside the grid
     assert pos[0] > shape[0]                                     # above it

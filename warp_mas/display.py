@@ -13,6 +13,20 @@ import numpy as np
 
 CURVES = ("aces", "reinhard", "clamp")
 
+#: The tone curve of previews: linear with a clamp keeps the paper's meaning (white lit, grey
+#: penumbra, black umbra, colour where the light is tinted).
+PREVIEW_CURVE = "clamp"
+PREVIEW_GAMMA = 2.2
+
+#: Automatic exposure maps this percentile of the brightest channel of the lit pixels...
+AUTO_PERCENTILE = 99.0
+#: ...to this display value: fully lit reads as a light "paper" white, and brighter light
+#: (lights that add up, highlights) keeps some headroom above it before it clips.
+PAPER_WHITE = 0.78
+
+#: Previews are enlarged (nearest neighbour, by a whole factor) until the longer side is at least this.
+PREVIEW_MIN_SIZE = 512
+
 #: Linear values are clipped to this (in float64) before the curve, so that huge or infinite
 #: inputs map to white instead of overflowing the rational curves into NaN.
 _MAX_LINEAR = 1.0e30
@@ -72,13 +86,7 @@ def tonemap(hdr, exposure: float = 0.0, curve: str = "aces", gamma: float | str 
         raise ValueError(f"exposure must be in [-{_MAX_EXPOSURE:g}, {_MAX_EXPOSURE:g}] stops, got {exposure!r}")
     if curve not in CURVES:
         raise ValueError(f"curve must be one of {CURVES}, got {curve!r}")
-    if isinstance(gamma, str):
-        if gamma != "srgb":
-            raise ValueError(f"gamma must be a number > 0, 'srgb' or None, got {gamma!r}")
-    elif gamma is not None:
-        gamma = _check_number(gamma, "gamma")
-        if gamma <= 0.0:
-            raise ValueError(f"gamma must be a number > 0, 'srgb' or None, got {gamma!r}")
+    gamma = _check_gamma(gamma)
 
     x = np.asarray(hdr, dtype=np.float64)
     x = np.nan_to_num(x, nan=0.0, posinf=_MAX_LINEAR, neginf=0.0)
@@ -94,6 +102,74 @@ def tonemap(hdr, exposure: float = 0.0, curve: str = "aces", gamma: float | str 
     elif gamma is not None and gamma != 1.0:
         y = np.power(y, 1.0 / gamma)
     return np.clip(y, 0.0, 1.0).astype(np.float32)
+
+
+def _check_gamma(gamma):
+    if isinstance(gamma, str):
+        if gamma != "srgb":
+            raise ValueError(f"gamma must be a number > 0, 'srgb' or None, got {gamma!r}")
+        return gamma
+    if gamma is not None:
+        gamma = _check_number(gamma, "gamma")
+        if gamma <= 0.0:
+            raise ValueError(f"gamma must be a number > 0, 'srgb' or None, got {gamma!r}")
+    return gamma
+
+
+def _decode(display: float, gamma) -> float:
+    """The linear value that ``gamma`` encodes as ``display``."""
+    if gamma == "srgb":
+        return display / 12.92 if display <= 0.04045 else ((display + 0.055) / 1.055) ** 2.4
+    if gamma is None or gamma == 1.0:
+        return display
+    return display ** float(gamma)
+
+
+def auto_exposure(hdr, *, gamma: float | str | None = PREVIEW_GAMMA, percentile: float = AUTO_PERCENTILE,
+                  white: float = PAPER_WHITE, mask=None) -> float:
+    """The exposure (in stops) that shows a shading with its lit level at ``white``.
+
+    The brightest channel of each pixel is taken (so a green light is exposed by its green, and
+    no channel of the lit level clips); the ``percentile`` of it over the pixels that receive
+    light (``> 0``; within ``mask`` if given) is mapped to the display value ``white`` under
+    the clamp curve and ``gamma``.
+
+    Parameters
+    ----------
+    hdr : array_like, shape ``(..., 3)`` or grey
+        Linear shading.
+    gamma : float, "srgb" or None, optional
+        The display encoding the exposure is meant for (as in :func:`tonemap`).
+    percentile : float, optional
+        In ``(0, 100]``.
+    white : float, optional
+        In ``(0, 1]``: the display value the percentile is shown at.
+    mask : array_like of bool, optional
+        Pixels to measure (shape of ``hdr`` without its channel axis); default all.
+
+    Returns
+    -------
+    float
+        Stops, within ``[-64, 64]``; 0 when nothing is lit.
+    """
+    gamma = _check_gamma(gamma)
+    percentile = _check_number(percentile, "percentile")
+    white = _check_number(white, "white")
+    if not 0.0 < percentile <= 100.0:
+        raise ValueError(f"percentile must be in (0, 100], got {percentile!r}")
+    if not 0.0 < white <= 1.0:
+        raise ValueError(f"white must be in (0, 1], got {white!r}")
+    x = np.nan_to_num(np.asarray(hdr, np.float64), nan=0.0, posinf=_MAX_LINEAR, neginf=0.0)
+    peak = x.max(axis=-1) if x.ndim >= 3 and x.shape[-1] in (3, 4) else x
+    if mask is not None:
+        peak = peak[np.broadcast_to(np.asarray(mask, bool), peak.shape)]
+    lit = peak[peak > 0]
+    if lit.size == 0:
+        return 0.0
+    level = float(np.percentile(lit, percentile))
+    if not level > 0:
+        return 0.0
+    return float(np.clip(np.log2(_decode(white, gamma) / level), -_MAX_EXPOSURE, _MAX_EXPOSURE))
 
 
 def to_uint8(img) -> np.ndarray:
@@ -234,6 +310,159 @@ def upscale_nearest(img, factor: int) -> np.ndarray:
     return np.ascontiguousarray(np.repeat(np.repeat(arr, int(factor), axis=0), int(factor), axis=1))
 
 
+def enlarge_factor(shape, min_size: int = PREVIEW_MIN_SIZE) -> int:
+    """The smallest whole factor that makes the longer side of an image of ``shape`` at least
+    ``min_size`` pixels (1 if it already is)."""
+    side = max(int(n) for n in tuple(shape)[:2])
+    return max(1, -(-int(min_size) // max(side, 1)))
+
+
+def fit(image, target: int = 256) -> np.ndarray:
+    """Resize a display image by a whole factor so that its longer side is about ``target``
+    pixels: nearest-neighbour enlargement (cells stay crisp squares) or strided reduction."""
+    img = np.asarray(image)
+    side = max(img.shape[:2])
+    if side < target:
+        factor = max(1, target // side)
+        return upscale_nearest(img, factor) if factor > 1 else img
+    step = max(1, int(round(side / target)))
+    return np.ascontiguousarray(img[::step, ::step]) if step > 1 else img
+
+
+def resolve_exposure(hdr, exposure="auto", *, gamma=PREVIEW_GAMMA, mask=None) -> float:
+    """``exposure`` in stops, or :func:`auto_exposure` of ``hdr`` for ``"auto"`` (or ``None``)."""
+    if exposure is None or (isinstance(exposure, str) and exposure == "auto"):
+        return auto_exposure(hdr, gamma=gamma, mask=mask)
+    if isinstance(exposure, str):
+        raise ValueError(f"exposure must be a number of stops or 'auto', got {exposure!r}")
+    return _check_number(exposure, "exposure")
+
+
+def _material_labels(objects: np.ndarray) -> np.ndarray:
+    """Per cell, an index of its material among the grid's distinct non-empty materials; -1 empty."""
+    flat = objects.reshape(-1, 3)
+    inside = flat.max(axis=1) > 0
+    labels = np.full(flat.shape[0], -1, np.int64)
+    if inside.any():
+        _, inverse = np.unique(flat[inside], axis=0, return_inverse=True)
+        labels[inside] = inverse.reshape(-1)
+    return labels.reshape(objects.shape[:2])
+
+
+def _resize(img: np.ndarray, factor: int, step: int) -> np.ndarray:
+    if factor > 1:
+        return upscale_nearest(img, factor)
+    return np.ascontiguousarray(img[::step, ::step]) if step > 1 else img
+
+
+def _outline_mask(labels: np.ndarray, width: int) -> np.ndarray:
+    """Pixels of an object that lie within ``width`` pixels of a pixel with another label."""
+    edge = np.zeros(labels.shape, bool)
+    for shift in range(1, width + 1):
+        for axis in (0, 1):
+            a = labels
+            b = np.roll(labels, shift, axis=axis)
+            c = np.roll(labels, -shift, axis=axis)
+            differs = (a != b) | (a != c)
+            edge |= differs
+    return edge & (labels >= 0)
+
+
+def picture(hdr, exposure="auto", target: int | None = 256, objects=None, alpha: float = 0.6, *, lights=None,
+            light_colors=None, colors=None, outline: bool = True, curve: str = PREVIEW_CURVE,
+            gamma=PREVIEW_GAMMA, min_size: int | None = None) -> np.ndarray:
+    """A 2D shading as a display picture: tone-mapped, its objects drawn, its lights marked.
+
+    Parameters
+    ----------
+    hdr : array_like, shape ``(H, W, 3)`` or ``(H, W)``
+        Linear shading.
+    exposure : float or "auto", optional
+        Stops, or ``"auto"`` (:func:`auto_exposure` over the cells outside the objects: the
+        lit level shows at :data:`PAPER_WHITE`).
+    target : int or None, optional
+        Resize by a whole factor to a longer side of about this many pixels (:func:`fit`);
+        ``None``: one pixel per cell. Ignored when ``min_size`` is given.
+    objects : array_like, shape ``(H, W, 3)``, optional
+        The absorption grid. Opaque cells are painted in their colour, semi-opaque cells
+        blended over the shading with opacity ``alpha``; each object gets a dark outline.
+    alpha : float, optional
+        Opacity of semi-opaque objects, in ``[0, 1]``.
+    lights : array_like, shape ``(n, 2)``, optional
+        Light positions ``(y, x)`` in grid coordinates, drawn as discs
+        (:func:`warp_mas.annotate.mark_lights`) in ``light_colors``.
+    colors : array_like, shape ``(H, W, 3)``, optional
+        Display colours of the object cells; default
+        :func:`warp_mas.palette.material_tint` for semi-opaque cells and the paper's green
+        (:data:`warp_mas.palette.OPAQUE_2D`) for opaque ones.
+    outline : bool, optional
+        Draw the objects' outlines.
+    curve, gamma : optional
+        As for :func:`tonemap`; default linear with a clamp, gamma 2.2.
+    min_size : int, optional
+        Enlarge by the smallest whole factor that makes the longer side at least this
+        (:func:`enlarge_factor`); the CLI uses :data:`PREVIEW_MIN_SIZE`.
+
+    Returns
+    -------
+    ndarray of uint8, shape ``(h, w, 3)``
+    """
+    from .palette import OPAQUE_2D, material_tint
+
+    hdr = np.asarray(hdr)
+    if hdr.ndim not in (2, 3) or (hdr.ndim == 3 and hdr.shape[-1] not in (1, 3)):
+        raise ValueError(f"hdr must have shape (H, W) or (H, W, 3), got {hdr.shape}")
+    alpha = _check_number(alpha, "alpha")
+    if not 0.0 <= alpha <= 1.0:
+        raise ValueError(f"alpha must be in [0, 1], got {alpha!r}")
+    grid = None
+    if objects is not None:
+        grid = np.asarray(objects, np.float64)
+        if grid.shape != hdr.shape[:2] + (3,):
+            raise ValueError(f"objects must have shape {hdr.shape[:2] + (3,)} (the shading's), got {grid.shape}")
+    gamma = _check_gamma(gamma)
+    free = None if grid is None else grid.max(axis=-1) <= 0
+    stops = resolve_exposure(hdr, exposure, gamma=gamma, mask=free)
+    img = tonemap(hdr, exposure=stops, curve=curve, gamma=gamma).astype(np.float64)
+    if img.ndim == 2 or img.shape[-1] == 1:
+        img = np.repeat(img.reshape(img.shape[:2])[..., None], 3, axis=-1)
+
+    labels = None
+    if grid is not None:
+        if colors is None:
+            fill = material_tint(grid)
+            fill[grid.min(axis=-1) >= 1.0] = OPAQUE_2D
+        else:
+            fill = np.asarray(colors, np.float64)
+            if fill.shape != grid.shape:
+                raise ValueError(f"colors must have shape {grid.shape}, got {fill.shape}")
+        solid = grid.min(axis=-1) >= 1.0
+        inside = ~free
+        weight = np.where(solid, 1.0, np.where(inside, alpha, 0.0))[..., None]
+        img = (1.0 - weight) * img + weight * np.clip(fill, 0.0, 1.0)
+        labels = _material_labels(grid) if outline else None
+
+    if min_size is not None:
+        factor, step = enlarge_factor(img.shape, min_size), 1
+    elif target is None:
+        factor, step = 1, 1
+    else:
+        side = max(img.shape[:2])
+        factor = max(1, int(target) // side) if side < target else 1
+        step = 1 if side < target else max(1, int(round(side / target)))
+    out = _resize(img, factor, step)
+    if labels is not None:
+        big = _resize(labels, factor, step)
+        edge = _outline_mask(big, 1 if factor <= 2 else 2)
+        out = np.where(edge[..., None], 0.3 * out, out)
+    out = to_uint8(out)
+    if lights is not None:
+        from .annotate import mark_lights
+
+        out = mark_lights(out, lights, light_colors, scale=factor / step)
+    return out
+
+
 def _as_rgb8(img, k: int) -> np.ndarray:
     arr = to_uint8(img)
     if arr.ndim == 2:
@@ -257,7 +486,8 @@ def side_by_side(images: Sequence, labels: Sequence[str] | None = None, gap: int
         Display images: ``uint8``, or floats in ``[0, 1]`` (tone-map HDR first). Grey images
         become RGB; an alpha channel is dropped.
     labels : sequence of str, optional
-        One per image, drawn with Pillow's default font in a strip above the row.
+        One per image, drawn in a scalable sans-serif font (:func:`warp_mas.annotate.font`)
+        sized to the narrowest image, in a strip above the row.
     gap : int, optional
         Pixels between images (and around the labels).
     background, text_color : int, optional
@@ -285,10 +515,12 @@ def side_by_side(images: Sequence, labels: Sequence[str] | None = None, gap: int
     strip = 0
     font = None
     if labels is not None:
-        from PIL import ImageFont
+        from .annotate import font as scalable_font
+        from .annotate import MIN_FONT_PX
 
-        font = ImageFont.load_default()
-        text_h = max(_text_height(font, label) for label in labels)
+        size = max(MIN_FONT_PX, int(round(min(t.shape[1] for t in tiles) / 26)))
+        font = scalable_font(size)
+        text_h = max(max(_text_height(font, label) for label in labels), size)
         strip = text_h + 2 * max(gap, 2)
 
     out = np.full((strip + height, width, 3), background, dtype=np.uint8)

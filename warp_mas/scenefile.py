@@ -46,7 +46,7 @@ METHODS = ("bresenham", "exact")
 COMBINES = ("mean", "sum")
 
 #: ``[camera]`` defaults (``look_at`` defaults to the grid centre).
-CAMERA_DEFAULTS = {"up": (1.0, 0.0, 0.0), "fov_deg": 45.0, "size": (256, 256)}
+CAMERA_DEFAULTS = {"up": (1.0, 0.0, 0.0), "fov_deg": 45.0, "size": (512, 512)}
 
 #: Largest grid a scene file may ask for (512**3 cells).
 MAX_CELLS = 2 ** 27

@@ -29,7 +29,7 @@ CAMERA_KEYS = ("position", "look_at", "up", "fov_deg", "size")
 DEFAULT_ELEVATION_DEG = 30.0
 DEFAULT_AZIMUTH_DEG = 35.0
 DEFAULT_FOV_DEG = 45.0  # as scenefile.CAMERA_DEFAULTS
-DEFAULT_SIZE = (256, 256)
+DEFAULT_SIZE = (512, 512)
 DEFAULT_UP = (1.0, 0.0, 0.0)
 FRAMING_MARGIN = 1.05
 
@@ -231,7 +231,7 @@ class Camera:
 
         ``scene.camera`` (a dict with keys among ``position``, ``look_at``, ``up``, ``fov_deg``,
         ``size = [h, w]``) or, when it is ``None`` or empty, ``Camera.framing(scene.shape)``.
-        Missing keys default to ``up = +z``, ``fov_deg = 45``, ``size = [256, 256]``,
+        Missing keys default to ``up = +z``, ``fov_deg = 45``, ``size = [512, 512]``,
         ``look_at`` = the grid centre, and ``position`` = the default framing of the grid for the
         given ``look_at``, ``up``, ``fov_deg`` and ``size``.
 

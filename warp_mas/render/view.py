@@ -10,8 +10,10 @@ of the ray inside it. Per cell, by its absorption ``a`` (RGB, per cell length):
   propagated shading of the cell *in front of the hit face* (the cell the ray came from): an
   opaque cell's own shading is 0 under both propagation methods, because the cell absorbs its
   own light. Where the hit face lies on the grid boundary (no cell in front) the hit cell's own
-  shading is used. Surface radiance is ``shading * max(0, n . l) + ambient * level``: a white
-  diffuse surface whose shadows come from the propagated shading, with ``n`` the face normal
+  shading is used. Surface radiance is ``color * (shading * max(0, n . l) + ambient * level)``:
+  a diffuse surface of the cell's display colour (``colors``: by default
+  ``warp_mas.palette.surface_colors``, the scene's albedo or a material colour) whose shadows
+  come from the propagated shading, with ``n`` the face normal
   and ``l`` the unit direction from the hit point to the mean of the light positions, plus a
   constant, unshadowed fill light: ``level`` is the mean shading (RGB) of the cells that are not
   surfaces, so the fill follows the scene's light units and faces in shadow stay readable.
@@ -24,6 +26,10 @@ of the ray inside it. Per cell, by its absorption ``a`` (RGB, per cell length):
   ``T_path * shading * (sigma_s / sigma) * (1 - T_seg)``, then ``T_path *= T_seg``.
   ``albedo = 0`` makes a pure filter (the background or surface behind is only multiplied by
   the transmittance).
+
+Anti-aliasing: ``samples`` rays per pixel, each through a jittered point of its own stratum of
+the pixel (the jitter is seeded by pixel and sample: the same image on every run), averaged.
+One sample is one ray through the pixel centre.
 
 The pixel is ``exposure * (scene radiance) + T_path * background``: the background (a sky
 gradient, or a flat colour) is composited as given behind what the ray crossed, so a ray that
@@ -55,9 +61,14 @@ MIN_TRANSMITTANCE = wp.constant(1.0e-6)
 BIG = wp.constant(1.0e30)
 
 #: Linear RGB colours of the default sky gradient along the camera's ``up``.
-SKY_ZENITH = (0.25, 0.45, 0.85)
-SKY_HORIZON = (0.80, 0.85, 0.95)
-SKY_GROUND = (0.30, 0.28, 0.26)
+#: A dim evening sky, so that lit objects stand out in front of it (and it is not near white).
+SKY_ZENITH = (0.08, 0.14, 0.32)
+SKY_HORIZON = (0.30, 0.34, 0.42)
+SKY_GROUND = (0.12, 0.11, 0.10)
+
+#: Rays per pixel of a view (anti-aliasing), and the seed of their jitter.
+DEFAULT_SAMPLES = 4
+JITTER_SEED = 1234
 
 BACKGROUND_FLAT = 0
 BACKGROUND_SKY = 1
@@ -74,6 +85,20 @@ def background_color(d: wp.vec3, mode: int, flat: wp.vec3, up: wp.vec3, zenith: 
     if s >= 0.0:
         return wp.lerp(horizon, zenith, s)
     return wp.lerp(horizon, ground, wp.min(-3.0 * s, 1.0))
+
+
+@wp.func
+def pixel_offset(row: int, col: int, w: int, sample: int, n_samples: int, seed: int) -> wp.vec2:
+    """Where in its pixel sample ``sample`` of ``n_samples`` goes, ``(row, col)`` fractions:
+    the centre for one sample; else a random point (seeded by pixel and sample, so the same
+    on every run and device) in stratum ``sample`` of a ``ceil(sqrt(n)) ** 2`` grid."""
+    if n_samples <= 1:
+        return wp.vec2(0.5, 0.5)
+    strata = int(wp.ceil(wp.sqrt(float(n_samples))))
+    state = wp.rand_init(seed, (row * w + col) * n_samples + sample)
+    u = (float(sample / strata) + wp.randf(state)) / float(strata)
+    v = (float(sample % strata) + wp.randf(state)) / float(strata)
+    return wp.vec2(u, v)
 
 
 @wp.func
@@ -149,13 +174,18 @@ def render_view_kernel(
     sky_zenith: wp.vec3,
     sky_horizon: wp.vec3,
     sky_ground: wp.vec3,
+    colors: wp.array3d(dtype=wp.vec3),
+    sample: int,
+    n_samples: int,
+    seed: int,
     image: wp.array2d(dtype=wp.vec3),
 ):
     row, col = wp.tid()
     h = image.shape[0]
     w = image.shape[1]
-    sx = (2.0 * (float(col) + 0.5) / float(w) - 1.0) * tan_half * aspect
-    sy = (1.0 - 2.0 * (float(row) + 0.5) / float(h)) * tan_half
+    jitter = pixel_offset(row, col, w, sample, n_samples, seed)
+    sx = (2.0 * (float(col) + jitter[1]) / float(w) - 1.0) * tan_half * aspect
+    sy = (1.0 - 2.0 * (float(row) + jitter[0]) / float(h)) * tan_half
     d = wp.normalize(forward + sx * right + sy * up)
     bg = background_color(d, bg_mode, bg_flat, up, sky_zenith, sky_horizon, sky_ground)
 
@@ -212,7 +242,7 @@ def render_view_kernel(
                         ndl = float(0.0)
                         if wp.length(to_light) > 0.0:
                             ndl = wp.max(wp.dot(n, wp.normalize(to_light)), 0.0)
-                        radiance += wp.cw_mul(trans, s * ndl + ambient)
+                        radiance += wp.cw_mul(trans, wp.cw_mul(colors[c0, c1, c2], s * ndl + ambient))
                         trans = wp.vec3(0.0)
                         break
                     # Semi-opaque medium: exact emission-absorption over the segment.
@@ -247,7 +277,8 @@ def render_view_kernel(
                         or c2 >= box_hi[2]:
                     break
 
-    image[row, col] = radiance * exposure + wp.cw_mul(trans, bg)
+    # Samples are accumulated, each with weight 1 / n_samples (one sample: written exactly).
+    image[row, col] = image[row, col] + (radiance * exposure + wp.cw_mul(trans, bg)) / float(n_samples)
 
 
 def _channel_extremes(absorption: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -313,6 +344,33 @@ def _check_options(exposure, ambient, albedo) -> tuple[float, float, float]:
             _number(albedo, "albedo", 0.0, 1.0))
 
 
+def _check_samples(samples) -> int:
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)):
+        raise TypeError(f"samples must be an int, got {samples!r}")
+    if not 1 <= int(samples) <= 1024:
+        raise ValueError(f"samples must be in [1, 1024] rays per pixel, got {samples!r}")
+    return int(samples)
+
+
+def _colors_of(scene: Scene, colors) -> np.ndarray:
+    """The display colour of every cell: ``"material"`` (``palette.surface_colors``), ``None``
+    (white) or a grid-shaped RGB array in ``[0, 1]``."""
+    if colors is None:
+        return np.ones(scene.shape + (3,), np.float32)
+    if isinstance(colors, str):
+        if colors != "material":
+            raise ValueError(f"colors must be 'material', None or an RGB array of shape {scene.shape + (3,)}, "
+                             f"got {colors!r}")
+        from ..palette import surface_colors
+
+        return surface_colors(scene)
+    arr = np.asarray(colors, dtype=np.float32)
+    if arr.shape != scene.shape + (3,) or not np.all(np.isfinite(arr)) or arr.min() < 0.0 or arr.max() > 1.0:
+        raise ValueError(f"colors must be 'material', None or an RGB array of shape {scene.shape + (3,)} "
+                         f"with values in [0, 1], got shape {arr.shape}")
+    return np.ascontiguousarray(arr)
+
+
 def _check_threshold(opaque_threshold) -> float:
     value = _number(opaque_threshold, "opaque_threshold", 0.0, 1.0)
     if value <= 0.0:
@@ -328,9 +386,10 @@ class ViewRenderer:
     shading without uploading it again. Arguments as in ``render_view``.
     """
 
-    def __init__(self, scene: Scene, result, *, opaque_threshold: float = 1.0, device=None):
+    def __init__(self, scene: Scene, result, *, opaque_threshold: float = 1.0, colors="material", device=None):
         _check_scene(scene)
         shading = _shading_of(scene, result)
+        cell_colors = _colors_of(scene, colors)
         self.opaque_threshold = _check_threshold(opaque_threshold)
         self.scene = scene
         self.device = wp.get_device(device)
@@ -344,40 +403,47 @@ class ViewRenderer:
                       else np.zeros(3))
         self.absorption = wp.array(scene.absorption, dtype=wp.vec3, device=self.device)
         self.shading = wp.array(shading, dtype=wp.vec3, device=self.device)
+        self.colors = wp.array(cell_colors, dtype=wp.vec3, device=self.device)
 
     def launch(self, camera: Camera, image: wp.array, *, background="sky", exposure: float = 1.0,
-               ambient: float = 0.1, albedo: float = 0.5) -> wp.array:
-        """Launch the render kernel into ``image`` (a ``(h, w)`` ``wp.vec3`` array on the
-        renderer's device, ``camera.size``) without copying back; returns ``image``."""
+               ambient: float = 0.1, albedo: float = 0.5, samples: int = DEFAULT_SAMPLES) -> wp.array:
+        """Render into ``image`` (a ``(h, w)`` ``wp.vec3`` array on the renderer's device,
+        ``camera.size``; overwritten) without copying back; returns ``image``."""
         camera = _check_camera(self.scene, camera)
         exposure, ambient, albedo = _check_options(exposure, ambient, albedo)
+        samples = _check_samples(samples)
         bg_mode, bg_flat = _background(background)
         if tuple(image.shape) != camera.size:
             raise ValueError(f"image has shape {tuple(image.shape)}, but camera.size is {camera.size}")
         forward, right, up = camera.basis()
-        wp.launch(
-            render_view_kernel,
-            dim=camera.size,
-            inputs=[
-                self.absorption, self.shading, wp.vec3i(*self.box_lo), wp.vec3i(*self.box_hi),
-                wp.vec3(*camera.position), wp.vec3(*forward), wp.vec3(*right), wp.vec3(*up),
-                float(np.tan(np.radians(camera.fov_deg) * 0.5)), float(camera.aspect), wp.vec3(*self.light),
-                self.opaque_threshold, wp.vec3(*(ambient * self.level)), albedo, exposure,
-                bg_mode, wp.vec3(*bg_flat), wp.vec3(*SKY_ZENITH), wp.vec3(*SKY_HORIZON), wp.vec3(*SKY_GROUND),
-            ],
-            outputs=[image],
-            device=self.device,
-        )
+        image.zero_()
+        for sample in range(samples):
+            wp.launch(
+                render_view_kernel,
+                dim=camera.size,
+                inputs=[
+                    self.absorption, self.shading, wp.vec3i(*self.box_lo), wp.vec3i(*self.box_hi),
+                    wp.vec3(*camera.position), wp.vec3(*forward), wp.vec3(*right), wp.vec3(*up),
+                    float(np.tan(np.radians(camera.fov_deg) * 0.5)), float(camera.aspect), wp.vec3(*self.light),
+                    self.opaque_threshold, wp.vec3(*(ambient * self.level)), albedo, exposure,
+                    bg_mode, wp.vec3(*bg_flat), wp.vec3(*SKY_ZENITH), wp.vec3(*SKY_HORIZON), wp.vec3(*SKY_GROUND),
+                    self.colors, sample, samples, JITTER_SEED,
+                ],
+                outputs=[image],
+                device=self.device,
+            )
         return image
 
     def render(self, camera: Camera | None = None, *, background="sky", exposure: float = 1.0,
-               ambient: float = 0.1, albedo: float = 0.5) -> np.ndarray:
+               ambient: float = 0.1, albedo: float = 0.5, samples: int = DEFAULT_SAMPLES) -> np.ndarray:
         """The view from ``camera`` (default ``Camera.from_scene``), float32 ``(h, w, 3)``."""
         camera = _check_camera(self.scene, camera)
         _check_options(exposure, ambient, albedo)
+        _check_samples(samples)
         _background(background)
         image = wp.empty(camera.size, dtype=wp.vec3, device=self.device)
-        self.launch(camera, image, background=background, exposure=exposure, ambient=ambient, albedo=albedo)
+        self.launch(camera, image, background=background, exposure=exposure, ambient=ambient, albedo=albedo,
+                    samples=samples)
         return image.numpy()
 
 
@@ -391,6 +457,8 @@ def render_view(
     ambient: float = 0.1,
     albedo: float = 0.5,
     opaque_threshold: float = 1.0,
+    colors="material",
+    samples: int = DEFAULT_SAMPLES,
     device=None,
 ) -> np.ndarray:
     """Render a camera view of a 3D scene lit by its propagated shading.
@@ -418,6 +486,13 @@ def render_view(
         (0: pure absorbing filter; 1: a grey medium glows with all the light it stops).
     opaque_threshold : float, optional
         In ``(0, 1]``: a cell whose absorption is at least this in every channel is a surface.
+    colors : "material", None or array_like, optional
+        The diffuse colour of each surface cell, ``(nz, ny, nx, 3)`` in ``[0, 1]``:
+        ``"material"`` (default) the scene's albedo where it has one, else a colour per object
+        (``warp_mas.palette.surface_colors``); ``None`` white.
+    samples : int, optional
+        Rays per pixel, in ``[1, 1024]``: jittered within strata of the pixel and averaged
+        (anti-aliasing); 1 is one ray through the pixel centre.
     device : str, optional
         Warp device; default Warp's default device.
 
@@ -437,6 +512,8 @@ def render_view(
     camera = _check_camera(scene, camera)
     _check_options(exposure, ambient, albedo)
     _check_threshold(opaque_threshold)
+    _check_samples(samples)
     _background(background)
-    renderer = ViewRenderer(scene, result, opaque_threshold=opaque_threshold, device=device)
-    return renderer.render(camera, background=background, exposure=exposure, ambient=ambient, albedo=albedo)
+    renderer = ViewRenderer(scene, result, opaque_threshold=opaque_threshold, colors=colors, device=device)
+    return renderer.render(camera, background=background, exposure=exposure, ambient=ambient, albedo=albedo,
+                           samples=samples)
