@@ -64,16 +64,20 @@ def _frame_list(frames, count: int) -> list[int]:
     return [int(f) for f in chosen]
 
 
-def _preview_image(shading: np.ndarray, slice_axis: int, exposure: float, view=None) -> np.ndarray:
-    """The 2D shading, a 3D camera view (``view``: HDR image) or a 3D slice, tone-mapped."""
-    from .display import slice_view, to_uint8, tonemap, upscale_nearest
+def _preview_image(scene, shading: np.ndarray, slice_axis: int, look: dict, view=None, absorption=None,
+                   objects: bool = True) -> np.ndarray:
+    """A frame's picture: the 2D shading with the frame's objects and the lights, a 3D camera
+    view (``view``: an HDR image, already exposed) or a 3D slice; at least PREVIEW_SIZE pixels."""
+    from .display import enlarge_factor, slice_view, to_uint8, tonemap, upscale_nearest
+    from .previews import shading_picture, view_picture
 
     if view is not None:
-        image = view
+        picture = view_picture(view, curve=look["curve"], gamma=look["gamma"])
+    elif shading.ndim == 3:
+        return shading_picture(scene, shading, absorption=absorption, objects=objects, min_size=PREVIEW_SIZE, **look)
     else:
-        image = shading if shading.ndim == 3 else slice_view(shading, axis=slice_axis)
-    picture = to_uint8(tonemap(image, exposure=exposure))
-    factor = max(1, PREVIEW_SIZE // max(picture.shape[:2]))
+        picture = to_uint8(tonemap(slice_view(shading, axis=slice_axis), **look))
+    factor = enlarge_factor(picture.shape, PREVIEW_SIZE)
     return upscale_nearest(picture, factor) if factor > 1 else picture
 
 
@@ -93,8 +97,8 @@ def format_frame(record: dict) -> str:
 
 def animate(scene, outdir, *, method: str | None = None, combine: str | None = None, samples: int | None = None,
             device=None, frames=None, write_exr: bool = True, preview: str | None = "gif", progress=None,
-            memory_cap_bytes=None, exposure: float = 0.0, fps: float = 12.0, slice_axis: int = 0,
-            view: str = "camera") -> list[dict]:
+            memory_cap_bytes=None, exposure="auto", fps: float = 12.0, slice_axis: int = 0,
+            view: str = "camera", curve: str = "clamp", gamma=2.2, objects: bool = True) -> list[dict]:
     """Propagate every frame of an animated scene incrementally and write the frames.
 
     Parameters
@@ -120,8 +124,13 @@ def animate(scene, outdir, *, method: str | None = None, combine: str | None = N
         Called with one line of text (:func:`format_frame`) per frame; ``True`` prints it.
     memory_cap_bytes : int, optional
         Passed to the :class:`~warp_mas.incremental.Propagator` (default: its own).
-    exposure : float, optional
-        Preview exposure in stops (the same for every frame).
+    exposure : float or "auto", optional
+        Preview exposure in stops, the same for every frame; ``"auto"`` measures it on the
+        first frame (``warp_mas.previews``).
+    curve, gamma : optional
+        Preview tone curve and display gamma (``warp_mas.display.tonemap``).
+    objects : bool, optional
+        2D previews: draw each frame's objects (and mark the lights).
     fps : float, optional
         GIF frame rate.
     slice_axis : int, optional
@@ -179,6 +188,10 @@ def animate(scene, outdir, *, method: str | None = None, combine: str | None = N
     if preview == "png":
         from .io.preview import write_png
 
+    look = None
+    from .display import slice_view
+    from .previews import camera_view, shading_exposure
+
     camera = None
     if scene.ndim == 3 and view == "camera" and preview is not None:
         from .render import Camera
@@ -206,12 +219,23 @@ def animate(scene, outdir, *, method: str | None = None, combine: str | None = N
                 written.append(exr_path)
                 _write_exr(exr_path, result)
             if preview is not None:
-                view = None
+                frame_view = None
+                if look is None:  # the first frame fixes the exposure of every frame
+                    look = {"exposure": exposure, "curve": curve, "gamma": gamma}
+                    if scene.ndim == 2 or camera is None:
+                        look["exposure"] = shading_exposure(scene, result.shading if scene.ndim == 2
+                                                            else slice_view(result.shading, axis=slice_axis),
+                                                            exposure, gamma=gamma,
+                                                            absorption=prop.absorption if scene.ndim == 2
+                                                            else slice_view(prop.absorption, axis=slice_axis))
                 if camera is not None:
-                    from .render import render_view
-
-                    view = render_view(scene.replace(absorption=prop.absorption), result, camera, device=device)
-                image = _preview_image(result.shading, slice_axis, exposure, view)
+                    moved = [obj.translated(offset) for obj, offset in
+                             zip(scene.objects, animation.object_offsets(scene, frame))] if scene.objects else []
+                    frame_view, stops, _ = camera_view(scene.replace(absorption=prop.absorption, objects=moved), result,
+                                                       exposure=look["exposure"], device=device, camera=camera)
+                    look["exposure"] = stops
+                image = _preview_image(scene, result.shading, slice_axis, look, frame_view,
+                                       absorption=prop.absorption, objects=objects)
                 if preview == "png":
                     png = outdir / f"{stem}_{frame:04d}.png"
                     written.append(png)

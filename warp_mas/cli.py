@@ -85,21 +85,20 @@ def _settings(args, scene):
     return resolve_settings(scene, args.method, args.combine, args.samples)
 
 
-def _preview_2d(shading, exposure: float):
-    """A tone-mapped image of a 2D shading, enlarged so that small grids can be seen."""
-    from .display import tonemap, upscale_nearest
-
-    image = tonemap(shading, exposure=exposure)
-    factor = max(1, 512 // max(image.shape[:2]))
-    return upscale_nearest(image, factor) if factor > 1 else image
+def _look(args) -> dict:
+    """The preview settings of the command line: exposure, curve, gamma."""
+    return {"exposure": args.exposure, "curve": args.curve, "gamma": args.gamma}
 
 
-def _preview(result, exposure: float):
+def _preview(scene, result, args):
+    """The picture ``render`` writes: the 2D shading with its objects and lights, or the 3D
+    scene through its camera."""
+    from .previews import camera_view, shading_picture, view_picture
+
     if result.ndim == 2:
-        return _preview_2d(result.shading, exposure)
-    from .display import slice_grid, tonemap
-
-    return tonemap(slice_grid(result.shading, axis=0, count=9), exposure=exposure)
+        return shading_picture(scene, result.shading, objects=args.objects, **_look(args))
+    image, _, _ = camera_view(scene, result, exposure=args.exposure, device=args.device)
+    return view_picture(image, curve=args.curve, gamma=args.gamma)
 
 
 def cmd_render(args) -> None:
@@ -122,12 +121,12 @@ def cmd_render(args) -> None:
     try:
         outputs.outdir.mkdir(parents=True, exist_ok=True)
         exr = write_exr(outputs.path(f"{stem}.exr"), result)
-        png = write_png(outputs.path(f"{stem}.png"), _preview(result, args.exposure))
+        png = write_png(outputs.path(f"{stem}.png"), _preview(scene, result, args))
     except BaseException:
         outputs.rollback()
         raise
     _say(f"wrote {exr} (linear HDR shading, {len(scene.lights)} per-light layer(s))")
-    _say(f"wrote {png} (tone-mapped preview)")
+    _say(f"wrote {png} (tone-mapped preview{', the camera view' if scene.ndim == 3 else ''})")
     _say(f"done in {time.perf_counter() - start:.3f} s")
 
 
@@ -155,14 +154,21 @@ def cmd_compare(args) -> None:
     panels[f"light ray-casting ({method})"] = propagate(scene, method, combine, samples=samples, device=args.device).shading
     t3 = time.perf_counter()
     _say(f"{scene.name}: shadow mapping {t1 - t0:.3f} s, shadow volumes {t2 - t1:.3f} s, ray casting {t3 - t2:.3f} s")
-    images = [_preview_2d(shading, args.exposure) for shading in panels.values()]
+    from .previews import difference_picture, shading_exposure, shading_picture
+
+    # One exposure for every panel (the ray casting's), so that their brightness compares.
+    ray_casting = list(panels.values())[-1]
+    look = dict(_look(args), exposure=shading_exposure(scene, ray_casting, args.exposure, gamma=args.gamma))
+    images = [shading_picture(scene, shading, objects=args.objects, **look) for shading in panels.values()]
+    images.append(difference_picture(ray_casting, panels["shadow volumes"]))
+    labels = list(panels) + ["ray casting - shadow volumes"]
     try:
         outputs.outdir.mkdir(parents=True, exist_ok=True)
-        png = write_png(outputs.path(f"{stem}_compare.png"), side_by_side(images, labels=list(panels)))
+        png = write_png(outputs.path(f"{stem}_compare.png"), side_by_side(images, labels=labels, gap=8))
     except BaseException:
         outputs.rollback()
         raise
-    _say(f"wrote {png} ({', '.join(panels)})")
+    _say(f"wrote {png} ({', '.join(labels)})")
     _say(f"done in {time.perf_counter() - start:.3f} s")
 
 
@@ -176,7 +182,7 @@ def cmd_animate(args) -> None:
 
     start = time.perf_counter()
     rows = animate(scene, outdir, method=method, combine=combine, samples=samples, device=args.device,
-                   frames=args.frames, progress=_say, exposure=args.exposure)
+                   frames=args.frames, progress=_say, objects=args.objects, **_look(args))
     _say(f"wrote {len(rows)} frame(s) to {outdir} in {time.perf_counter() - start:.3f} s")
 
 
@@ -187,29 +193,63 @@ def cmd_view(args) -> None:
     method, combine, samples = _settings(args, scene)
     outputs = Outputs(_check_outdir(args.outdir))
     stem = Path(args.scene).stem
-    from .display import tonemap
     from .io.preview import write_png
     from .io.exr import write_image_exr
+    from .previews import camera_view, view_picture
     from .propagate import propagate
-    from .render import Camera, render_view
+    from .render import Camera
 
     camera = Camera.from_scene(scene)
     start = time.perf_counter()
     result = propagate(scene, method, combine, samples=samples, device=args.device, progress=Progress("propagating"))
     t1 = time.perf_counter()
-    image = render_view(scene, result, camera, device=args.device)
+    image, stops, camera = camera_view(scene, result, exposure=args.exposure, device=args.device, camera=camera)
     t2 = time.perf_counter()
     _say(f"{scene.name}: propagated in {t1 - start:.3f} s ({method}), rendered {image.shape[1]}x{image.shape[0]} "
          f"view in {t2 - t1:.3f} s")
     try:
         outputs.outdir.mkdir(parents=True, exist_ok=True)
-        exr = write_image_exr(outputs.path(f"{stem}_view.exr"), image)
-        png = write_png(outputs.path(f"{stem}_view.png"), tonemap(image, exposure=args.exposure))
+        exr = write_image_exr(outputs.path(f"{stem}_view.exr"), image, attributes=_camera_attributes(camera, stops))
+        png = write_png(outputs.path(f"{stem}_view.png"), view_picture(image, curve=args.curve, gamma=args.gamma))
     except BaseException:
         outputs.rollback()
         raise
-    _say(f"wrote {exr} (HDR view)")
+    _say(f"wrote {exr} (HDR view, exposure {stops:+.2f} stops, camera in the header)")
     _say(f"wrote {png} (tone-mapped)")
+
+
+def _camera_attributes(camera, stops: float) -> dict:
+    """The camera and exposure of a view, as EXR header attributes (strings)."""
+    def vec(v):
+        return " ".join(f"{float(c):.9g}" for c in v)
+
+    return {"camera_position": vec(camera.position), "camera_look_at": vec(camera.look_at),
+            "camera_up": vec(camera.up), "camera_fov_deg": f"{camera.fov_deg:.9g}",
+            "camera_size": f"{camera.size[0]} {camera.size[1]}", "exposure_stops": f"{stops:.9g}"}
+
+
+def _exposure(text: str):
+    if text == "auto":
+        return "auto"
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number of stops or 'auto', got {text!r}") from None
+    if not (abs(value) <= 64.0):
+        raise argparse.ArgumentTypeError(f"must be within [-64, 64] stops, got {text!r}")
+    return value
+
+
+def _gamma(text: str):
+    if text == "srgb":
+        return "srgb"
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number > 0 or 'srgb', got {text!r}") from None
+    if not (value > 0.0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a number > 0 or 'srgb', got {text!r}")
+    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -226,7 +266,14 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--combine", choices=["mean", "sum"], help="default: the scene's [render] combine")
         p.add_argument("--samples", type=int, help="sub-cell samples for --method exact")
         p.add_argument("--device", default=None, help="Warp device, e.g. cpu or cuda:0 (default: Warp's default)")
-        p.add_argument("--exposure", type=float, default=0.0, help="preview exposure in stops")
+        p.add_argument("--exposure", type=_exposure, default="auto",
+                       help="preview exposure in stops, or 'auto' (default: the lit level shows as white)")
+        p.add_argument("--curve", choices=["clamp", "aces", "reinhard"], default="clamp",
+                       help="preview tone curve (default clamp: linear, white lit, black umbra)")
+        p.add_argument("--gamma", type=_gamma, default=1.0,
+                       help="preview display gamma, or 'srgb' (default 1: pixel value = shading, as in the paper)")
+        p.add_argument("--no-objects", dest="objects", action="store_false",
+                       help="2D previews: do not draw the objects over the shading")
 
     p = sub.add_parser("render", help="propagate a scene; write EXR and a PNG preview")
     common(p)

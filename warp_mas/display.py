@@ -16,7 +16,7 @@ CURVES = ("aces", "reinhard", "clamp")
 #: The tone curve of previews: linear with a clamp keeps the paper's meaning (white lit, grey
 #: penumbra, black umbra, colour where the light is tinted).
 PREVIEW_CURVE = "clamp"
-PREVIEW_GAMMA = 2.2
+PREVIEW_GAMMA = 1.0
 
 #: Automatic exposure maps this percentile of the brightest channel of the lit pixels...
 AUTO_PERCENTILE = 99.0

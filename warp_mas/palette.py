@@ -25,9 +25,9 @@ OPAQUE_NEUTRAL = (0.80, 0.80, 0.80)
 #: Colours of the opaque objects of a 3D scene file, by object index (cycled): muted hues of
 #: similar lightness, so that neighbouring objects differ and none dominates the picture.
 OPAQUE_PALETTE = (
-    (0.78, 0.60, 0.42),  # sand
+    (0.86, 0.82, 0.74),  # cream (the first object of a scene is often its floor)
     (0.52, 0.62, 0.78),  # slate blue
-    (0.82, 0.78, 0.70),  # cream
+    (0.78, 0.60, 0.42),  # sand
     (0.48, 0.68, 0.50),  # sage
     (0.84, 0.50, 0.40),  # terracotta
     (0.66, 0.56, 0.80),  # lavender

@@ -62,9 +62,9 @@ BIG = wp.constant(1.0e30)
 
 #: Linear RGB colours of the default sky gradient along the camera's ``up``.
 #: A dim evening sky, so that lit objects stand out in front of it (and it is not near white).
-SKY_ZENITH = (0.08, 0.14, 0.32)
-SKY_HORIZON = (0.30, 0.34, 0.42)
-SKY_GROUND = (0.12, 0.11, 0.10)
+SKY_ZENITH = (0.03, 0.06, 0.16)
+SKY_HORIZON = (0.16, 0.19, 0.26)
+SKY_GROUND = (0.07, 0.065, 0.06)
 
 #: Rays per pixel of a view (anti-aliasing), and the seed of their jitter.
 DEFAULT_SAMPLES = 4
