@@ -95,7 +95,7 @@ def test_frames_equal_full_propagations(tmp_path, method):
         np.testing.assert_allclose(data.per_light, full.per_light, atol=1e-5, rtol=0)
     gif = tmp_path / "out" / "rolling.gif"
     with Image.open(gif) as image:
-        assert image.size == (40 * 12, 32 * 12)  # enlarged towards 512 pixels
+        assert image.size == (40 * 13, 32 * 13)  # enlarged to at least 512 pixels
         assert image.n_frames >= 2
 
 
@@ -106,7 +106,7 @@ def test_3d_png_previews_and_a_frame_count(tmp_path):
     assert len(records) == 3 and all(r["exr"] is None for r in records)
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [f"ball_{k:04d}.png" for k in range(3)]
     with Image.open(tmp_path / "out" / "ball_0001.png") as image:
-        assert image.size == (18 * 28, 16 * 28)  # middle z-slice (ny, nx), enlarged
+        assert image.size == (18 * 29, 16 * 29)  # middle z-slice (ny, nx), enlarged to >= 512
     assert records[1]["cells"] > 0 and records[1]["rays"] == 0  # exact mode from the file
 
 
@@ -115,7 +115,7 @@ def test_3d_previews_through_the_camera(tmp_path):
     path.write_text(SCENE_3D)
     animate(path, tmp_path / "out", device=DEVICE, frames=2, write_exr=False, preview="gif")
     with Image.open(tmp_path / "out" / "ball.gif") as image:
-        assert image.size == (512, 512)  # the default 256x256 view, enlarged
+        assert image.size == (512, 512)  # the default 512x512 view
         assert image.n_frames == 2  # the moving ball changes the view
     with pytest.raises(ValueError, match="view"):
         animate(path, tmp_path / "bad", device=DEVICE, view="top")

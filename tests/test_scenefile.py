@@ -181,7 +181,7 @@ def test_defaults_and_name_from_file(tmp_path):
     assert scene.render == {"method": "bresenham", "combine": "mean", "samples": 1, "frames": 1,
                             "background": (0.0, 0.0, 0.0)}
     assert scene.camera == {"position": (30.0, 40.0, 12.0), "look_at": (8.0, 10.0, 12.0), "up": (1.0, 0.0, 0.0),
-                            "fov_deg": 45.0, "size": (256, 256)}
+                            "fov_deg": 45.0, "size": (512, 512)}
     assert isinstance(scene.objects[0], Sphere)
     assert scene.absorption.dtype == np.float32 and scene.absorption.shape == (16, 20, 24, 3)
     assert loads_scene(BASE_2D).name == "scene"
