@@ -1,5 +1,6 @@
 """Display helpers shared by the notebooks: PNG/GIF output without matplotlib, small tables, and
-``shrink`` for the notebooks' small mode.
+``shrink`` for the notebooks' small mode. The pictures themselves (``picture``, ``fit``) come
+from ``warp_mas.display``, as the command line's do.
 
 Pictures go to the notebook as ``IPython.display.Image`` of PNG (or GIF) bytes encoded by Pillow:
 no matplotlib import (about 0.5 s), nothing interactive, safe in headless runs.
@@ -15,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from warp_mas.display import side_by_side, to_uint8, tonemap, upscale_nearest
+from warp_mas.display import fit, picture, side_by_side, to_uint8
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENES = ROOT / "scenes"
@@ -25,49 +26,6 @@ __all__ = ["ROOT", "SCENES", "fit", "gif_bytes", "montage", "picture", "png_byte
 
 
 # -- pictures ---------------------------------------------------------------------------------
-
-
-def fit(image, target: int = 256) -> np.ndarray:
-    """Resize a display image by an integer factor so that its longer side is about ``target``
-    pixels: nearest-neighbour enlargement (cells stay crisp squares) or strided reduction."""
-    img = np.asarray(image)
-    side = max(img.shape[:2])
-    if side < target:
-        factor = max(1, target // side)
-        return upscale_nearest(img, factor) if factor > 1 else img
-    step = max(1, int(round(side / target)))
-    return np.ascontiguousarray(img[::step, ::step]) if step > 1 else img
-
-
-#: Colour the opaque cells are drawn in by ``picture(..., objects=...)`` (the paper's green).
-OPAQUE_RGB = np.array([60, 120, 70], np.float64)
-
-
-def object_colors(absorption) -> tuple[np.ndarray, np.ndarray]:
-    """Where the objects of a 2D absorption grid are, and a colour for each cell: opaque cells
-    green, semi-opaque cells the tint ten cells of them let through."""
-    a = np.asarray(absorption, np.float64)
-    inside = a.max(axis=-1) > 0
-    tint = (1.0 - a) ** 10 * 255.0
-    colour = np.where((a.min(axis=-1) >= 1.0)[..., None], OPAQUE_RGB, tint)
-    return inside, colour
-
-
-def picture(hdr, exposure: float = 0.0, target: int | None = 256, objects=None, alpha: float = 0.6) -> np.ndarray:
-    """A linear HDR shading (2D, RGB or grey) as a tone-mapped ``uint8`` picture about
-    ``target`` pixels wide (``None``: one pixel per cell).
-
-    ``objects``: a 2D absorption grid of the same shape; its non-empty cells are blended over
-    the shading with opacity ``alpha`` (see :func:`object_colors`), so that the objects show.
-    """
-    img = to_uint8(tonemap(hdr, exposure=exposure))
-    if img.ndim == 2:
-        img = np.repeat(img[..., None], 3, axis=-1)
-    if objects is not None:
-        inside, colour = object_colors(objects)
-        mixed = (1.0 - alpha) * img + alpha * colour
-        img = np.where(inside[..., None], mixed, img).round().astype(np.uint8)
-    return img if target is None else fit(img, target)
 
 
 def png_bytes(image) -> bytes:

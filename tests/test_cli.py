@@ -124,3 +124,51 @@ def test_view_renders_every_3d_scene(tmp_path):
         image = np.asarray(Image.open(tmp_path / f"{scene.stem}_view.png"))
         assert image.std() > 5, f"{scene.stem}: a blank view"
         assert (tmp_path / f"{scene.stem}_view.exr").is_file()
+
+
+def test_preview_flags_change_the_picture(tmp_path, capsys):
+    import numpy as np
+    from PIL import Image
+
+    scene = SCENES / "paper_fig13_semiopaque.toml"
+
+    def png(*flags):
+        out = tmp_path / "_".join(f.strip("-") for f in flags) if flags else tmp_path / "default"
+        assert main(["render", str(scene), "-o", str(out), "--device", DEVICE, *flags]) == 0
+        return np.asarray(Image.open(out / "paper_fig13_semiopaque.png").convert("RGB")).astype(int)
+
+    default = png()
+    assert default.shape == (512, 512, 3)
+    block = default[2 * 112, 2 * 78]                      # inside the opaque block: drawn green
+    assert block[1] > block[0] + 40
+    bare = png("--no-objects")
+    assert tuple(bare[2 * 112, 2 * 78]) == (0, 0, 0)      # the bare shading: an opaque cell is black
+    lit = default[2 * 10, 2 * 10]
+    assert 185 <= lit[0] <= 215 and lit[0] == lit[1] == lit[2]     # lit: the light "paper" white
+    full = png("--exposure", "0")
+    assert tuple(full[2 * 10, 2 * 10]) == (255, 255, 255)          # exposure 0 + clamp: lit = 1 = white
+    tinted = full[2 * 200, 2 * 178]                                # in the glass's shadow: blue
+    assert tinted[2] > tinted[0] + 60 and 90 < tinted[0] < 150      # red: about 0.94 ** 14 = 0.42
+    assert png("--exposure", "0", "--gamma", "srgb")[2 * 200, 2 * 178, 0] > tinted[0] + 40  # lifted
+    assert png("--curve", "aces", "--exposure", "0")[2 * 10, 2 * 10, 0] < 255
+    capsys.readouterr()
+    for flag, value in (("--gamma", "-1"), ("--exposure", "bright"), ("--curve", "filmic")):
+        with pytest.raises(SystemExit) as exit_info:  # argparse: usage and status 2
+            main(["render", str(scene), "-o", str(tmp_path / "bad"), flag, value])
+        assert exit_info.value.code == 2 and flag in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()
+
+
+def test_view_writes_the_camera_into_the_exr_header(tmp_path):
+    import warp_mas as wm
+    from warp_mas.render import Camera
+
+    scene_path = SCENES / "soft3d_area.toml"
+    assert main(["view", str(scene_path), "-o", str(tmp_path), "--device", DEVICE]) == 0
+    header = wm.read_exr(tmp_path / "soft3d_area_view.exr").metadata
+    camera = Camera.from_scene(wm.load_scene(scene_path))
+    assert [float(v) for v in header["camera_position"].split()] == list(camera.position)
+    assert [float(v) for v in header["camera_look_at"].split()] == list(camera.look_at)
+    assert float(header["camera_fov_deg"]) == camera.fov_deg
+    assert header["camera_size"] == "512 512"
+    assert "exposure_stops" in header

@@ -164,3 +164,21 @@ def test_view_anti_aliasing_is_deterministic_and_smooths_edges():
     levels_four = np.unique(np.round(four[..., 0] / lit, 3))
     assert len(levels_four) > len(levels_one)                       # partial coverage at edges
     np.testing.assert_allclose(four.mean(), one.mean(), rtol=0.1)
+
+
+def test_scale_bar_is_as_long_as_it_says():
+    from warp_mas.annotate import scale_bar
+
+    img = scale_bar(np.full((200, 400, 3), 128, np.uint8), 4.0, "cells")   # 4 px per cell
+    white_rows = np.all(img == 255, axis=-1)
+    longest = max(int(row.sum()) for row in white_rows)
+    # a fifth of 400 px is 20 cells: the bar is 20 cells = 80 px (+1 for the closed rectangle)
+    assert longest in (80, 81)
+
+
+def test_labels_scale_with_the_picture():
+    from warp_mas.display import side_by_side
+
+    small = side_by_side([np.zeros((64, 200, 3), np.uint8)] * 2, labels=["a", "b"])
+    large = side_by_side([np.zeros((64, 800, 3), np.uint8)] * 2, labels=["a", "b"])
+    assert large.shape[0] - 64 > small.shape[0] - 64 + 10                   # a taller label strip

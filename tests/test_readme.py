@@ -28,4 +28,5 @@ def test_readme_examples_run(tmp_path, monkeypatch):
     for index, code in enumerate(python_blocks()[:2]):
         exec(compile(code, f"README.md python block {index}", "exec"), namespace)
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["room.exr", "room.nvdb"]
-    assert namespace["image"].shape == (256, 256, 3)
+    assert namespace["image"].shape == (512, 512, 3)
+    assert namespace["preview"].shape == (64 * 6, 96 * 6, 3) and namespace["preview"].dtype.name == "uint8"

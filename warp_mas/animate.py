@@ -8,7 +8,7 @@ the blackboard from frame to frame and recomputes only what each move can affect
 * ``OUTDIR/<stem>_0000.exr``, ``<stem>_0001.exr``, ... -- each frame's shading
   (``warp_mas.io.exr.write_exr``: 2D single part, 3D one part per z-slice);
 * ``OUTDIR/<stem>.gif`` -- a tone-mapped preview (2D: the whole grid; 3D: the camera view, or
-  the middle slice across ``slice_axis`` with ``view="slice"``), enlarged to about 512 pixels; or one
+  the middle slice across ``slice_axis`` with ``view="slice"``), enlarged to at least 512 pixels; or one
   ``<stem>_0000.png``... per frame with ``preview="png"``;
 
 and returns one record per frame: the work done and the time taken. If anything fails, the
@@ -67,16 +67,25 @@ def _frame_list(frames, count: int) -> list[int]:
 def _preview_image(scene, shading: np.ndarray, slice_axis: int, look: dict, view=None, absorption=None,
                    objects: bool = True) -> np.ndarray:
     """A frame's picture: the 2D shading with the frame's objects and the lights, a 3D camera
-    view (``view``: an HDR image, already exposed) or a 3D slice; at least PREVIEW_SIZE pixels."""
-    from .display import enlarge_factor, slice_view, to_uint8, tonemap, upscale_nearest
+    view (``view``: an HDR image, already exposed) or a 3D slice (``+z`` up, objects drawn, a
+    scale bar); at least PREVIEW_SIZE pixels."""
+    from .display import enlarge_factor, slice_view, upscale_nearest
     from .previews import shading_picture, view_picture
 
     if view is not None:
         picture = view_picture(view, curve=look["curve"], gamma=look["gamma"])
     elif shading.ndim == 3:
         return shading_picture(scene, shading, absorption=absorption, objects=objects, min_size=PREVIEW_SIZE, **look)
-    else:
-        picture = to_uint8(tonemap(slice_view(shading, axis=slice_axis), **look))
+    else:  # a slice, +z up, with the frame's objects; true to scale, so it gets a scale bar
+        from .annotate import scale_bar
+        from .display import picture as draw
+
+        flip = slice(None, None, -1) if slice_axis in (1, 2) else slice(None)
+        cut = slice_view(shading, axis=slice_axis)[flip]
+        cells = slice_view(absorption, axis=slice_axis)[flip] if objects and absorption is not None else None
+        picture = draw(cut, look["exposure"], None, cells, curve=look["curve"], gamma=look["gamma"],
+                       min_size=PREVIEW_SIZE)
+        return scale_bar(picture, float(enlarge_factor(cut.shape, PREVIEW_SIZE)), "cells")
     factor = enlarge_factor(picture.shape, PREVIEW_SIZE)
     return upscale_nearest(picture, factor) if factor > 1 else picture
 

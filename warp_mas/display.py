@@ -454,7 +454,10 @@ def picture(hdr, exposure="auto", target: int | None = 256, objects=None, alpha:
     if labels is not None:
         big = _resize(labels, factor, step)
         edge = _outline_mask(big, 1 if factor <= 2 else 2)
-        out = np.where(edge[..., None], 0.3 * out, out)
+        # A dark outline, or a light one where the object lies in the dark (umbra).
+        luminance = out @ np.array([0.2126, 0.7152, 0.0722])
+        line = np.where((luminance > 0.3)[..., None], 0.3 * out, 0.3 * out + 0.55)
+        out = np.where(edge[..., None], line, out)
     out = to_uint8(out)
     if lights is not None:
         from .annotate import mark_lights
