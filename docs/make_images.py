@@ -41,7 +41,8 @@ def render_all(device: str | None) -> list[tuple[Path, list[str]]]:
     extra = ["--device", device] if device else []
     made = []
     with tempfile.TemporaryDirectory() as tmp:
-        for path in sorted((ROOT / "scenes").glob("*.toml")):
+        for path in sorted((ROOT / "scenes").glob("*.toml"), key=lambda p: (p.stem.startswith("anim"),
+                                                                              not p.stem.startswith("paper"), p.stem)):
             scene = load_scene(path)
             command = "render" if scene.ndim == 2 else "view"
             if main([command, str(path), "-o", tmp] + extra) != 0:
@@ -66,7 +67,7 @@ def write_gallery(made) -> Path:
            "scenes: `warp-mas view`, the scene's camera, surfaces in their own colours. Figs. 12 and 13 also",
            "show `warp-mas compare`: shadow mapping, shadow volumes, light ray-casting and the difference",
            "of the last two.", ""]
-    for path, names in made:
+    for path, names in made:  # the paper's figures first, then the other scenes, animations last
         out += [f"## {path.stem}", "", caption(path), "", f"`scenes/{path.name}`", ""]
         out += [f"![{name}](images/{name})" for name in names]
         out.append("")
