@@ -36,11 +36,35 @@ def check_legible(image, name):
     assert side >= 512, f"{name}: longer side {side} px < 512"
 
 
+def check_objects_drawn(image, absorption, name):
+    """At the centre pixel of every object cell away from an outline: opaque cells green, tinted
+    glass in the hue it lets through (its least absorbed channel brighter than its most absorbed)."""
+    a = np.asarray(absorption, np.float64)
+    factor = image.shape[0] // a.shape[0]
+    centres = image[factor // 2::factor, factor // 2::factor].astype(int)
+    padded = np.pad(a, ((1, 1), (1, 1), (0, 0)), mode="edge")
+    interior = np.ones(a.shape[:2], bool)  # cells whose 4 neighbours hold the same material (no outline)
+    for dy, dx in ((0, 1), (2, 1), (1, 0), (1, 2)):
+        interior &= np.all(padded[dy:dy + a.shape[0], dx:dx + a.shape[1]] == a, axis=-1)
+    opaque = (a.min(axis=-1) >= 1.0) & interior
+    if opaque.any():
+        px = centres[opaque]
+        green = (px[:, 1] > px[:, 0] + 30) & (px[:, 1] > px[:, 2] + 30)
+        assert green.mean() > 0.9, f"{name}: opaque cells not drawn green ({green.mean():.2f})"
+    tinted = (a.max(axis=-1) > 0) & (a.min(axis=-1) < 1.0) & (a.max(axis=-1) - a.min(axis=-1) > 0.02) & interior
+    if tinted.any():
+        px, cells = centres[tinted], a[tinted]
+        rows = np.arange(len(px))
+        hue = px[rows, np.argmin(cells, axis=-1)] > px[rows, np.argmax(cells, axis=-1)] + 20
+        assert hue.mean() > 0.9, f"{name}: glass not drawn in its colour ({hue.mean():.2f})"
+
+
 @pytest.mark.parametrize("path", PAPER_2D, ids=lambda p: p.stem)
 def test_2d_paper_previews_are_legible(path):
     scene = wm.load_scene(path)
     image = shading_picture(scene, wm.propagate(scene, device=DEVICE).shading)
     check_legible(image, path.stem)
+    check_objects_drawn(image, scene.absorption, path.stem)
 
 
 @pytest.mark.parametrize("path", SCENES_3D, ids=lambda p: p.stem)
