@@ -172,3 +172,18 @@ def test_view_writes_the_camera_into_the_exr_header(tmp_path):
     assert float(header["camera_fov_deg"]) == camera.fov_deg
     assert header["camera_size"] == "512 512"
     assert "exposure_stops" in header
+
+
+def test_render_of_a_3d_scene_previews_its_camera_view(tmp_path):
+    import numpy as np
+    from PIL import Image
+
+    scene = tmp_path / "cube.toml"
+    scene.write_text('[grid]\nshape = [16, 16, 16]\n\n[[objects]]\nshape = "box"\nmin = [0, 0, 0]\n'
+                     'max = [2, 16, 16]\n\n[[objects]]\nshape = "box"\nmin = [2, 6, 6]\nmax = [8, 10, 10]\n\n'
+                     '[[lights]]\nposition = [14.5, 4.5, 4.5]\n\n[camera]\nposition = [30, -20, -10]\nsize = [96, 128]\n')
+    assert main(["render", str(scene), "-o", str(tmp_path / "r"), "--device", DEVICE]) == 0
+    png = np.asarray(Image.open(tmp_path / "r" / "cube.png").convert("RGB"))
+    assert png.shape == (96, 128, 3) and png.std() > 20
+    assert main(["view", str(scene), "-o", str(tmp_path / "v"), "--device", DEVICE]) == 0
+    np.testing.assert_array_equal(png, np.asarray(Image.open(tmp_path / "v" / "cube_view.png").convert("RGB")))
