@@ -7,14 +7,18 @@ propagation into the ``blackboard``) and ``kernels.shading`` (shading computatio
 
 __version__ = "0.1.0"
 
-from .blackboard import Blackboard
-from .propagate import propagate
-from .result import Result
+import sys
+import types
+
 from .scene import EMPTY, OPAQUE, PointLight, Scene
 
-#: Names imported on first use (file formats, torch, rendering), so that ``import warp_mas``
-#: stays light: name -> (module, attribute).
+#: Names imported on first use, so that ``import warp_mas`` (and ``warp-mas --help``) import
+#: neither Warp nor OpenEXR, torch or Pillow: name -> (module, attribute). Everything that
+#: launches a kernel imports Warp, so only ``scene`` (NumPy) is imported eagerly.
 _LAZY = {
+    "Blackboard": ("blackboard", "Blackboard"),
+    "propagate": ("propagate", "propagate"),
+    "Result": ("result", "Result"),
     "load_scene": ("scenefile", "load_scene"),
     "loads_scene": ("scenefile", "loads_scene"),
     "write_exr": ("io.exr", "write_exr"),
@@ -32,8 +36,7 @@ _LAZY = {
     "Propagator": ("incremental", "Propagator"),
 }
 
-__all__ = ["__version__", "Blackboard", "EMPTY", "OPAQUE", "PointLight", "Result", "Scene", "propagate",
-           *sorted(_LAZY)]
+__all__ = ["__version__", "EMPTY", "OPAQUE", "PointLight", "Scene", *sorted(_LAZY)]
 
 
 def __getattr__(name):
@@ -49,3 +52,17 @@ def __getattr__(name):
 
 def __dir__():
     return sorted(set(globals()) | set(_LAZY))
+
+
+class _Package(types.ModuleType):
+    """The package's module type: importing the submodule ``warp_mas.propagate`` must not
+    replace the function ``warp_mas.propagate`` (Python sets a package attribute for every
+    submodule it imports; the submodule stays in ``sys.modules``)."""
+
+    def __setattr__(self, name, value):
+        if name in _LAZY and isinstance(value, types.ModuleType):
+            return
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package

@@ -28,19 +28,65 @@ def _say(message: str):
 
 
 class Progress:
-    """Prints ``label: NN%`` to stderr in steps of 10%, once a run has lasted a second."""
+    """Progress of a long launch on stderr: a tqdm bar (rate, ETA) on a terminal, otherwise
+    (a log, a pipe) a plain line ``label: NN% (elapsed, ETA)`` in steps of 10%. Nothing is shown
+    for runs that end within a second."""
 
-    def __init__(self, label: str):
+    #: tqdm settings: redraw at most 4 times a second; the bar is cleared when done.
+    BAR_OPTIONS = {"mininterval": 0.25, "leave": False, "dynamic_ncols": True, "unit_scale": True}
+
+    def __init__(self, label: str, unit: str = "ray", stream=None):
         self.label = label
+        self.unit = unit
+        self.stream = sys.stderr if stream is None else stream
         self.start = time.perf_counter()
         self.last = -1
+        self.bar = None
+
+    def _is_terminal(self) -> bool:
+        try:
+            return self.stream.isatty()
+        except (AttributeError, ValueError):
+            return False
 
     def __call__(self, done: int, total: int):
+        elapsed = time.perf_counter() - self.start
+        if self.bar is None:
+            if not self._is_terminal():
+                self._line(done, total, elapsed)
+                return
+            if elapsed < 1.0 or done >= total:
+                return
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, desc=f"  {self.label}", unit=self.unit, file=self.stream,
+                            **self.BAR_OPTIONS)
+        self.bar.update(done - self.bar.n)
+        if done >= total:
+            self.close()
+
+    def _line(self, done: int, total: int, elapsed: float):
         percent = int(100 * done / max(total, 1))
-        if time.perf_counter() - self.start < 1.0 or percent // 10 == self.last // 10:
+        if elapsed < 1.0 or percent // 10 == self.last // 10:
             return
         self.last = percent
-        print(f"  {self.label}: {percent:3d}%", file=sys.stderr, flush=True)
+        eta = f", about {elapsed * (total - done) / done:.1f} s left" if done else ""
+        print(f"  {self.label}: {percent:3d}% ({elapsed:.1f} s{eta})", file=self.stream, flush=True)
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+
+def _prepare_kernels(device, *tasks: str) -> None:
+    """Load the Warp kernels ``tasks`` need before anything is timed; a first run compiles them
+    (announced, and timed on its own)."""
+    from .kernel_cache import load_kernels, modules_for
+
+    report = load_kernels(modules_for(*tasks), device, announce=_say)
+    if report["compiled"]:
+        _say(f"compiled Warp kernels in {report['seconds']:.1f} s (kept in the kernel cache for later runs)")
 
 
 class Outputs:
@@ -85,6 +131,12 @@ def _settings(args, scene):
     return resolve_settings(scene, args.method, args.combine, args.samples)
 
 
+def _header(scene, method: str, combine: str, samples: int, extra: str = "") -> None:
+    """The first line of a command: what is about to be computed."""
+    _say(f"{scene.name}: {'x'.join(map(str, scene.shape))} grid, {len(scene.lights)} light(s), "
+         f"method={method}, combine={combine}" + (f", samples={samples}" if method == "exact" else "") + extra)
+
+
 def _preview_2d(shading, exposure: float):
     """A tone-mapped image of a 2D shading, enlarged so that small grids can be seen."""
     from .display import tonemap, upscale_nearest
@@ -108,15 +160,15 @@ def cmd_render(args) -> None:
     outputs = Outputs(_check_outdir(args.outdir))
     stem = Path(args.scene).stem
     n_rays = "every cell" if method == "exact" else "the boundary cells"
-    _say(f"{scene.name}: {'x'.join(map(str, scene.shape))} grid, {len(scene.lights)} light(s), "
-         f"method={method}, combine={combine}" + (f", samples={samples}" if method == "exact" else ""))
+    _header(scene, method, combine, samples)
     from .io.exr import write_exr
     from .io.preview import write_png
     from .propagate import propagate
 
+    _prepare_kernels(args.device, method)
     start = time.perf_counter()
     result = propagate(scene, method, combine, samples=samples, device=args.device,
-                       progress=Progress(f"propagating toward {n_rays}"))
+                       progress=Progress(f"propagating toward {n_rays}", "ray" if method == "bresenham" else "cell"))
     seconds = time.perf_counter() - start
     _say(f"propagated {result.stats['work']:,} ray steps in {seconds:.3f} s on {result.stats['device']}")
     try:
@@ -145,6 +197,7 @@ def cmd_compare(args) -> None:
     from .io.preview import write_png
     from .propagate import propagate
 
+    _prepare_kernels(args.device, method)
     start = time.perf_counter()
     panels = {}
     t0 = time.perf_counter()
@@ -174,6 +227,7 @@ def cmd_animate(args) -> None:
     outdir = _check_outdir(args.outdir)
     from .animate import animate
 
+    _prepare_kernels(args.device, method, "incremental")
     start = time.perf_counter()
     rows = animate(scene, outdir, method=method, combine=combine, samples=samples, device=args.device,
                    frames=args.frames, progress=_say, exposure=args.exposure)
@@ -194,8 +248,11 @@ def cmd_view(args) -> None:
     from .render import Camera, render_view
 
     camera = Camera.from_scene(scene)
+    _header(scene, method, combine, samples, f"; a {camera.size[1]}x{camera.size[0]} view")
+    _prepare_kernels(args.device, method, "view")
     start = time.perf_counter()
-    result = propagate(scene, method, combine, samples=samples, device=args.device, progress=Progress("propagating"))
+    result = propagate(scene, method, combine, samples=samples, device=args.device,
+                       progress=Progress("propagating", "ray" if method == "bresenham" else "cell"))
     t1 = time.perf_counter()
     image = render_view(scene, result, camera, device=args.device)
     t2 = time.perf_counter()
@@ -248,9 +305,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        from .quiet import quiet_warp
+        from .quiet import init_warp, quiet_warp
 
         quiet_warp()
+        init_warp(args.device)  # no CUDA driver notice unless a CUDA device was asked for
         if not Path(args.scene).is_file():
             raise CommandError(f"scene file {args.scene!r} does not exist")
         args.func(args)

@@ -14,6 +14,7 @@ import warp as wp
 
 from .kernels.exact import brick_count, mark_bricks
 from .kernels.shading import FALLOFF_CODES
+from .quiet import init_warp
 from .rays import boundary_cells, light_cells, volume_positions, volume_shape
 from .scene import Scene
 
@@ -64,6 +65,7 @@ class DeviceScene:
     """Device arrays of a scene: absorption-derived grids, light data and ray targets."""
 
     def __init__(self, scene: Scene, device=None):
+        init_warp(device)  # without Warp's CUDA driver notice on a CPU-only machine
         self.device = wp.get_device(device)
         self.grid = scene.shape
         self.ndim = scene.ndim

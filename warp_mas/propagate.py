@@ -18,6 +18,7 @@ from .device_scene import DeviceScene
 from .kernels import bresenham as kb
 from .kernels import exact as ke
 from .kernels import shading as ks
+from .kernel_cache import load_kernels, modules_for
 from .result import Result
 from .scene import Scene
 
@@ -242,11 +243,13 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
     -------
     Result
         ``shading`` (grid + (3,)), ``per_light`` ((n_lights,) + grid + (3,)), ``blackboard`` and
-        ``stats`` (``seconds``, ``work``: cells visited by all rays, ``full``: True).
+        ``stats`` (``seconds``, ``work``: cells visited by all rays, ``full``: True). ``seconds``
+        leaves out compiling the kernels on a first run (``warp_mas.kernel_cache``).
     """
     method, combine, samples = resolve_settings(scene, method, combine, samples)
     if not isinstance(per_light, bool):
         raise TypeError(f"per_light must be True or False, got {per_light!r}")
+    load_kernels(modules_for(method), device)  # a first run compiles here, outside stats["seconds"]
     start = time.perf_counter()
     dscene = DeviceScene(scene, device)
     if not per_light:
