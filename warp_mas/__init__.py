@@ -25,6 +25,7 @@ _LAZY = {
     "read_exr": ("io.exr", "read_exr"),
     "write_nvdb": ("io.nvdb", "write_nvdb"),
     "read_nvdb": ("io.nvdb", "read_nvdb"),
+    "write_vdb": ("io.vdb", "write_vdb"),
     "vjp": ("gradients", "vjp"),
     "shade_on_tape": ("gradients", "shade_on_tape"),
     "absorption_array": ("gradients", "absorption_array"),

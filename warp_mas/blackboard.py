@@ -46,6 +46,12 @@ class Blackboard:
         #: ``(n_lights, n_cells)`` records ``(r, g, b, count)``, int64, sums scaled by ``2**40``.
         self.records = zeros_records((self.n_lights, self.n_cells), self.device)
 
+    def __repr__(self) -> str:
+        from .describe import nbytes_text, plural, shape_text
+
+        return (f"Blackboard({plural(self.n_lights, 'light')} x {shape_text(self.grid)} cells, "
+                f"on {self.device}, {nbytes_text(self.nbytes)})")
+
     def zero(self):
         self.records.zero_()
 

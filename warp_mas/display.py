@@ -314,3 +314,31 @@ def _text_height(font, text: str) -> int:
     left, top, right, bottom = font.getbbox(text or " ")
     return max(int(bottom), 1)
 
+
+
+def preview(shading, exposure: float = 0.0, size: int = 512) -> np.ndarray:
+    """A tone-mapped picture of a shading: a 2D grid enlarged (nearest) to about ``size`` pixels,
+    a 3D volume as a montage of 9 z-slices (bottom to top, in reading order).
+
+    Parameters
+    ----------
+    shading : array_like, ``(ny, nx, 3)`` or ``(nz, ny, nx, 3)``
+        Linear HDR RGB.
+    exposure : float, optional
+        In stops.
+    size : int, optional
+        Target of the longer side of a 2D picture, in pixels.
+
+    Returns
+    -------
+    ndarray of float
+        Display-referred RGB in ``[0, 1]`` (``to_uint8`` makes bytes of it).
+    """
+    hdr = np.asarray(shading)
+    if hdr.ndim == 4:
+        return tonemap(slice_grid(hdr, axis=0, count=9), exposure=exposure)
+    if hdr.ndim != 3 or hdr.shape[-1] != 3:
+        raise ValueError(f"shading must have shape (ny, nx, 3) or (nz, ny, nx, 3), got {hdr.shape}")
+    image = tonemap(hdr, exposure=exposure)
+    factor = max(1, int(size) // max(image.shape[:2]))
+    return upscale_nearest(image, factor) if factor > 1 else image

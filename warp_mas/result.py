@@ -58,3 +58,23 @@ class Result:
     @property
     def ndim(self) -> int:
         return self.shading.ndim - 1
+
+    def __repr__(self) -> str:
+        from .describe import arrays_nbytes, nbytes_text, plural, range_text, shape_text
+
+        held = arrays_nbytes(self.shading, self.per_light)
+        blackboard = getattr(self.blackboard, "nbytes", 0) or 0
+        samples = f", samples={self.samples}" if self.method == "exact" else ""
+        seconds = self.stats.get("seconds")
+        timing = f", {seconds:.3g} s" if isinstance(seconds, (int, float)) else ""
+        return (f"Result({self.name!r}, {shape_text(self.shape)} grid, method={self.method!r}, "
+                f"combine={self.combine!r}{samples}, {plural(len(self.lights), 'light')}, "
+                f"shading {range_text(self.shading)}, {nbytes_text(held)} arrays"
+                + (f" + {nbytes_text(blackboard)} blackboard" if blackboard else "") + f"{timing})")
+
+    def _repr_png_(self) -> bytes:
+        """The picture a notebook shows: ``warp_mas.display.preview`` of the shading."""
+        from .display import preview
+        from .io.preview import png_bytes
+
+        return png_bytes(preview(self.shading))

@@ -155,6 +155,16 @@ class Scene:
     def light_intensities(self) -> np.ndarray:
         return np.array([light.intensity for light in self.lights], dtype=np.float32)
 
+    def __repr__(self) -> str:
+        from .describe import nbytes_text, plural, range_text, shape_text
+
+        extra = "".join([f", {plural(len(self.objects), 'object')}" if self.objects else "",
+                         f", {len(self.animation)} keyframe table(s)" if self.animation else "",
+                         ", camera" if self.camera else "",
+                         f", voxel_size={self.voxel_size:g}" if self.voxel_size != 1.0 else ""])
+        return (f"Scene({self.name!r}, {shape_text(self.shape)} grid, {plural(len(self.lights), 'light')}, "
+                f"absorption {range_text(self.absorption)}{extra}, {nbytes_text(self.absorption.nbytes)})")
+
     def replace(self, **changes) -> "Scene":
         """Return a copy of the scene with some fields replaced (and validated again)."""
         fields = dict(absorption=self.absorption, lights=list(self.lights), voxel_size=self.voxel_size,

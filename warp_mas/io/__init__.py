@@ -12,7 +12,7 @@ _NAMES = {
     "ExrData": "exr", "read_exr": "exr", "write_exr": "exr", "write_image_exr": "exr",
     "read_nvdb": "nvdb", "write_nvdb": "nvdb",
     "write_vdb": "vdb",
-    "write_gif": "preview", "write_png": "preview",
+    "png_bytes": "preview", "write_gif": "preview", "write_png": "preview",
 }
 
 __all__ = sorted(_NAMES)

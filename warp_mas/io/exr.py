@@ -93,6 +93,16 @@ class ExrData:
     def ndim(self) -> int:
         return self.shading.ndim - 1
 
+    def __repr__(self) -> str:
+        from ..describe import arrays_nbytes, nbytes_text, range_text, shape_text
+
+        m = self.metadata
+        n = len(self.per_light) if self.per_light is not None else m.get("n_lights", 0)
+        settings = "".join(f", {k}={m[k]!r}" for k in ("method", "combine") if k in m)
+        return (f"ExrData({m.get('name', '?')!r}, {shape_text(self.shape)} grid, {n} light(s){settings}, "
+                f"shading {range_text(self.shading)}, layout={m.get('layout', '?')!r}, "
+                f"{nbytes_text(arrays_nbytes(self.shading, self.per_light))})")
+
     @property
     def lights(self) -> list:
         """The file's lights as :class:`warp_mas.scene.PointLight` objects (empty if unknown)."""

@@ -81,7 +81,33 @@ def _transform(result) -> tuple[tuple[float, float, float], float]:
     return (x0 + half, y0 + half, z0 + half), voxel_size
 
 
-def write_nvdb(path, result, *, channel: str = "rgb", codec: str = "zip", device=None) -> Path:
+#: Where NanoVDB's ``GridData`` keeps the grid name (256 bytes, NUL-terminated): after magic,
+#: checksum, version, flags, grid index, grid count and grid size.
+GRID_NAME_OFFSET = 40
+GRID_NAME_BYTES = 256
+
+
+def _check_name(name) -> bytes:
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"name must be a non-empty str, got {name!r}")
+    data = name.encode("utf-8")
+    if len(data) >= GRID_NAME_BYTES:
+        raise ValueError(f"name must be shorter than {GRID_NAME_BYTES} bytes, got {len(data)}: {name!r}")
+    return data
+
+
+def _set_grid_name(volume, name: bytes) -> None:
+    """Write ``name`` into the grid's header on its device (Warp's ``load_from_numpy`` leaves it
+    empty; NanoVDB's checksum is off in these grids, so it stays valid)."""
+    field = np.zeros(GRID_NAME_BYTES, np.uint8)
+    field[:len(name)] = np.frombuffer(name, np.uint8)
+    buffer = volume.array()
+    wp.copy(buffer, wp.array(field, dtype=buffer.dtype, device=buffer.device), dest_offset=GRID_NAME_OFFSET,
+            count=GRID_NAME_BYTES)
+
+
+def write_nvdb(path, result, *, channel: str = "rgb", codec: str = "zip", name: str | None = None,
+               device=None) -> Path:
     """Write the combined shading of a 3D result as a NanoVDB grid, atomically.
 
     Parameters
@@ -95,6 +121,8 @@ def write_nvdb(path, result, *, channel: str = "rgb", codec: str = "zip", device
         A ``Vec3f`` grid of the RGB shading, or a ``float`` grid of its Rec. 709 luminance.
     codec : {"zip", "none", "blosc"}, optional
         NanoVDB file compression; ``"blosc"`` needs the ``blosc`` package.
+    name : str, optional
+        The grid name; default ``"shading"`` (``channel="rgb"``) or ``"luminance"``.
     device : warp device, optional
         Where Warp builds the grid (default: Warp's default device).
 
@@ -122,12 +150,14 @@ def write_nvdb(path, result, *, channel: str = "rgb", codec: str = "zip", device
         except ImportError:
             raise ModuleNotFoundError("codec='blosc' needs the 'blosc' package, which is not installed; "
                                       "use codec='zip'") from None
+    name_bytes = _check_name(("shading" if channel == "rgb" else "luminance") if name is None else name)
     dense = _volume_array(result, channel)
     min_world, voxel_size = _transform(result)
 
     bg_value = (0.0, 0.0, 0.0) if channel == "rgb" else 0.0
     volume = wp.Volume.load_from_numpy(dense, min_world=min_world, voxel_size=voxel_size,
                                        bg_value=bg_value, device=device)
+    _set_grid_name(volume, name_bytes)
     with atomic_path(path) as temp:
         volume.save_to_nvdb(str(temp), codec=codec)
     return path

@@ -37,6 +37,17 @@ def _display_image(image, tonemap_args: dict, argument: str) -> np.ndarray:
     return to_uint8(tonemap(arr, **tonemap_args))
 
 
+def png_bytes(image, **tonemap_args) -> bytes:
+    """A picture encoded as PNG in memory (the same conversions as :func:`write_png`)."""
+    import io
+
+    from PIL import Image
+
+    buffer = io.BytesIO()
+    Image.fromarray(_display_image(image, tonemap_args, "image")).save(buffer, format="PNG")
+    return buffer.getvalue()
+
+
 def write_png(path, image, **tonemap_args) -> Path:
     """Write a picture as PNG, tone-mapping it first when it is linear HDR.
 
