@@ -101,3 +101,37 @@ def test_read_checks_shape(tmp_path):
     path = write_nvdb(tmp_path / "v.nvdb", make_result((2, 3, 4)), device=DEVICE)
     with pytest.raises(ValueError, match="shape"):
         read_nvdb(path, (2, 3), device=DEVICE)
+
+
+def _file_grid_name(path) -> str:
+    """The first grid's name from the NanoVDB file header, parsed by hand: a 16-byte file header,
+    then the grid's 176-byte FileMetaData (``nameSize`` at byte 136), then the name."""
+    import struct
+
+    data = open(path, "rb").read()
+    (name_size,) = struct.unpack_from("<I", data, 16 + 136)
+    return data[16 + 176: 16 + 176 + name_size].rstrip(b"\0").decode()
+
+
+@pytest.mark.parametrize("channel, codec, name, expected", [
+    ("rgb", "zip", None, "shading"),
+    ("luminance", "none", None, "luminance"),
+    ("rgb", "none", "room shading", "room shading"),
+])
+def test_grids_have_names(tmp_path, channel, codec, name, expected):
+    result = make_result((4, 5, 6))
+    path = write_nvdb(tmp_path / "n.nvdb", result, channel=channel, codec=codec, name=name, device=DEVICE)
+    assert _file_grid_name(path) == expected
+    with open(path, "rb") as handle:
+        volume = wp.Volume.load_from_nvdb(handle, device=DEVICE)
+    assert volume.get_grid_info().name == expected
+    # the name does not disturb the values
+    back = read_nvdb(path, (4, 5, 6), device=DEVICE)
+    assert back.shape[:3] == (4, 5, 6)
+
+
+@pytest.mark.parametrize("name", ["", "x" * 256, 3])
+def test_bad_grid_name(tmp_path, name):
+    with pytest.raises(ValueError, match="name must be"):
+        write_nvdb(tmp_path / "n.nvdb", make_result((2, 2, 2)), name=name, device=DEVICE)
+    assert not (tmp_path / "n.nvdb").exists()
