@@ -1,7 +1,7 @@
 """Object shapes rasterised into an absorption grid (the paper's object agents, drawn in cells).
 
 Every shape is a small frozen dataclass in grid coordinates, array-axis order (``(y, x)`` in
-2D, ``(z, y, x)`` in 3D, see ``CONVENTIONS.md``), with an RGB ``material`` absorption in
+2D, ``(z, y, x)`` in 3D, see ``docs/conventions.md``), with an RGB ``material`` absorption in
 ``[0, 1]``. A cell belongs to a shape when its **centre** ``(i + 0.5, j + 0.5[, k + 0.5])``
 lies inside the shape. Shapes that reach outside the grid are clipped silently, so a moved
 object may leave the grid partly or wholly.

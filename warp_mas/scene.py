@@ -1,7 +1,7 @@
 """Step 1 of the paper, scene initialisation: the absorption grid (object agents) and the
 point lights (light agents), validated once so that every later step can trust them.
 
-Coordinates follow ``CONVENTIONS.md``: array-axis order, ``(y, x)`` in 2D and ``(z, y, x)`` in
+Coordinates follow ``docs/conventions.md``: array-axis order, ``(y, x)`` in 2D and ``(z, y, x)`` in
 3D; cell ``(i, j)`` covers ``[i, i+1) x [j, j+1)``; one cell is one unit of length.
 """
 

@@ -4,7 +4,7 @@ The combined shading ``(nz, ny, nx, 3)`` becomes a dense NanoVDB grid: a ``Vec3f
 (``channel="rgb"``) or a ``float`` grid of Rec. 709 luminance (``channel="luminance"``).
 NanoVDB index ``(i, j, k)`` is world ``(x, y, z)``, so the array is transposed to
 ``(nx, ny, nz)`` order, and the index-to-world transform puts voxel centres at the cell centres
-of ``CONVENTIONS.md``: world ``= origin + (index + 0.5) * voxel_size`` per axis, with ``origin``
+of ``docs/conventions.md``: world ``= origin + (index + 0.5) * voxel_size`` per axis, with ``origin``
 reversed from array order ``(z, y, x)`` to ``(x, y, z)``. Voxels outside the grid (NanoVDB
 pads to 8^3 leaves) hold the background value 0.
 """

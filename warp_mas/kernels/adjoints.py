@@ -1,7 +1,7 @@
 """Hand-written adjoints of the light propagation (see ``docs/gradients.md``).
 
 Warp's automatic adjoints are silently wrong through the dynamic, state-carrying loops of the
-ray kernels (``WARP_NOTES.md``), so every kernel here is written by hand, launched with
+ray kernels (``docs/warp-notes.md``), so every kernel here is written by hand, launched with
 ``enable_backward=False`` next to the forward kernels of ``bresenham``, ``exact`` and
 ``shading``, and writes gradients only with ``+=`` / atomic adds.
 

@@ -6,7 +6,7 @@ each cell the exact length ``l`` of the segment inside it multiplies that cell's
 ``sigma = -ln(1 - a)`` (opaque cells carry ``OPAQUE_EXTINCTION``, finite so that a segment
 of zero length through one adds 0, not NaN). The march returns only the additive optical depth ``tau`` (no state is
 multiplied across iterations), and ``exp(-tau)`` is applied after it, which keeps the loop
-differentiable (see WARP_NOTES.md) and makes the transmittance ``prod (1 - a) ** l`` exact.
+differentiable (see docs/warp-notes.md) and makes the transmittance ``prod (1 - a) ** l`` exact.
 
 A 2D grid runs as ``(1, ny, nx)`` with every point at ``z = 0.5``: no segment moves along z.
 """

@@ -1,6 +1,6 @@
 """A pinhole camera for viewing 3D scenes, in grid coordinates.
 
-Everything follows ``CONVENTIONS.md``: positions and directions are ``(z, y, x)`` in grid
+Everything follows ``docs/conventions.md``: positions and directions are ``(z, y, x)`` in grid
 coordinates (one cell is one unit of length, cell ``(k, i, j)`` covers
 ``[k, k+1) x [i, i+1) x [j, j+1)``), and the default ``up`` is ``+z`` = ``(1, 0, 0)``.
 
