@@ -201,22 +201,27 @@ def test_extra_grids_by_name(openvdb_reader, room, tmp_path):
     np.testing.assert_array_equal(arrays["walls"], xyz(mask))
 
 
-BLENDER_SCRIPT = r"""
-import bpy, sys
-path = sys.argv[sys.argv.index("--") + 1]
-volume = bpy.data.volumes.new("room")
-volume.filepath = path
-volume.grids.load()
-print("GRIDS", sorted((g.name, g.data_type) for g in volume.grids))
-"""
+ROOT = Path(__file__).resolve().parent.parent
 
 
 @pytest.mark.skipif(shutil.which("blender") is None, reason="Blender is not installed (optional: apt-get install blender)")
-def test_blender_loads_the_file(room, tmp_path):
+def test_blender_loads_the_file_with_the_documented_script(room, tmp_path):
+    """docs/blender/load_vdb.py, headless: Blender opens the grids and takes the material."""
     scene, result = room
-    path = wm.write_vdb(tmp_path / "room.vdb", result, absorption=scene.absorption)
-    done = subprocess.run(["blender", "-b", "--factory-startup", "--python-expr", BLENDER_SCRIPT, "--", str(path)],
-                          capture_output=True, text=True, timeout=300)
+    path = wm.write_vdb(tmp_path / "room.vdb", result, absorption=scene.absorption, per_light=True)
+    check = ("import bpy, json; o = bpy.context.active_object; print('GRIDS', json.dumps({"
+             "'grids': sorted([g.name, g.data_type] for g in o.data.grids), 'material': o.active_material.name, "
+             "'lo': list(o.bound_box[0]), 'hi': list(o.bound_box[6])}))")
+    done = subprocess.run(["blender", "-b", "--factory-startup", "--python", str(ROOT / "docs" / "blender" / "load_vdb.py"),
+                           "--python-expr", check, "--", str(path)], capture_output=True, text=True, timeout=300)
     line = next((l for l in done.stdout.splitlines() if l.startswith("GRIDS")), None)
     assert line is not None, done.stdout[-2000:] + done.stderr[-2000:]
-    assert "('density', 'FLOAT')" in line and "('shading', 'VECTOR_FLOAT')" in line
+    report = json.loads(line[len("GRIDS "):])
+    assert report["grids"] == [["density", "FLOAT"], ["shading", "VECTOR_FLOAT"], ["shading_light0", "VECTOR_FLOAT"],
+                               ["shading_light1", "VECTOR_FLOAT"]]
+    assert report["material"] == "warp-mas"
+    # Blender's bounds are the centres of the first and last voxels of whole 8^3 leaves, in world
+    # units (x, y, z) = origin (3, -2, 1) + (index + 0.5) * 0.25: 30 x 20 x 12 voxels fill 4 x 3 x 2
+    # leaves, so the last indices are (31, 23, 15), with +z up
+    assert report["lo"] == pytest.approx([3.125, -1.875, 1.125])
+    assert report["hi"] == pytest.approx([3.0 + 31.5 * 0.25, -2.0 + 23.5 * 0.25, 1.0 + 15.5 * 0.25])
