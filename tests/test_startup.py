@@ -46,6 +46,12 @@ def test_help_and_version_are_light(flag):
     assert heavy_after(statement) == []
 
 
+def test_a_bad_argument_is_reported_without_starting_warp(tmp_path):
+    statement = (f"from warp_mas.cli import main\n"
+                 f"assert main(['render', {str(tmp_path / 'missing.toml')!r}, '-o', {str(tmp_path)!r}]) == 2")
+    assert heavy_after(statement) == []
+
+
 def test_lazy_names_resolve_to_the_public_objects():
     done = run_python("import warp_mas as wm, warp_mas.incremental, warp_mas.propagate as p\n"
                       "from warp_mas.propagate import resolve_settings\n"

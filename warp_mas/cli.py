@@ -80,10 +80,13 @@ class Progress:
 
 
 def _prepare_kernels(device, *tasks: str) -> None:
-    """Load the Warp kernels ``tasks`` need before anything is timed; a first run compiles them
-    (announced, and timed on its own)."""
+    """Start Warp quietly and load the kernels ``tasks`` need before anything is timed; a first
+    run compiles them (announced, and timed on its own). Called once the arguments are good."""
     from .kernel_cache import load_kernels, modules_for
+    from .quiet import init_warp, quiet_warp
 
+    quiet_warp()  # no banner, no per-module lines
+    init_warp(device)  # no CUDA driver notice unless a CUDA device was asked for
     report = load_kernels(modules_for(*tasks), device, announce=_say)
     if report["compiled"]:
         _say(f"compiled Warp kernels in {report['seconds']:.1f} s (kept in the kernel cache for later runs)")
@@ -305,10 +308,6 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        from .quiet import init_warp, quiet_warp
-
-        quiet_warp()
-        init_warp(args.device)  # no CUDA driver notice unless a CUDA device was asked for
         if not Path(args.scene).is_file():
             raise CommandError(f"scene file {args.scene!r} does not exist")
         args.func(args)
