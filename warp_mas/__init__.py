@@ -10,6 +10,7 @@ __version__ = "0.1.0"
 import sys
 import types
 
+from .lazy import lazy_names
 from .scene import EMPTY, OPAQUE, PointLight, Scene
 
 #: Names imported on first use, so that ``import warp_mas`` (and ``warp-mas --help``) import
@@ -40,19 +41,7 @@ _LAZY = {
 __all__ = ["__version__", "EMPTY", "OPAQUE", "PointLight", "Scene", *sorted(_LAZY)]
 
 
-def __getattr__(name):
-    if name in _LAZY:
-        import importlib
-
-        module, attr = _LAZY[name]
-        value = getattr(importlib.import_module(f".{module}", __name__), attr)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'warp_mas' has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_LAZY))
+__getattr__, __dir__ = lazy_names(__name__, _LAZY)
 
 
 class _Package(types.ModuleType):

@@ -4,7 +4,7 @@ The format modules are imported on first use (OpenEXR, Warp and Pillow are slow 
 that importing one of them does not import the others.
 """
 
-import importlib
+from ..lazy import lazy_names
 
 #: name -> module that defines it
 _NAMES = {
@@ -18,13 +18,4 @@ _NAMES = {
 __all__ = sorted(_NAMES)
 
 
-def __getattr__(name):
-    if name in _NAMES:
-        value = getattr(importlib.import_module(f".{_NAMES[name]}", __name__), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'warp_mas.io' has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_NAMES))
+__getattr__, __dir__ = lazy_names(__name__, {name: (module, name) for name, module in _NAMES.items()})
