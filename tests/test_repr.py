@@ -67,3 +67,17 @@ def test_result_shows_a_picture(shape):
     else:
         assert image.shape == (2 * 40 + 1, 3 * 50 + 2, 3)  # all 6 z-slices, 3 per row, 1-pixel gaps
     assert image.max() > 0  # an empty scene under one light is lit everywhere
+
+
+def test_a_camera_view_shows_a_picture(scene_and_result):
+    scene, result = scene_and_result
+    camera = wm.Camera(position=(3.0, -30.0, 25.0), look_at=(3.0, 20.0, 25.0), size=(24, 32))
+    view = wm.render_view(scene, result, camera, device=DEVICE)
+    assert isinstance(view, np.ndarray) and view.shape == (24, 32, 3) and view.dtype == np.float32
+    image = np.asarray(Image.open(io.BytesIO(view._repr_png_())))
+    assert image.shape == (24, 32, 3) and image.dtype == np.uint8
+    # the picture is the tone-mapped view, pixel for pixel
+    from warp_mas.display import to_uint8, tonemap
+
+    np.testing.assert_array_equal(image, to_uint8(tonemap(np.asarray(view))))
+    assert view[0]._repr_png_() is None  # one row is not a picture

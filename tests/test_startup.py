@@ -89,15 +89,6 @@ def test_drop_lines_and_wants_cuda():
     assert [wants_cuda(d) for d in (None, "cpu", "cuda", "cuda:1", " CUDA:0")] == [False, False, True, True, True]
 
 
-def test_cli_run_on_the_cpu_prints_no_driver_notice(tmp_path):
-    done = subprocess.run([sys.executable, "-m", "warp_mas", "render", str(SCENES / "paper_fig08_rays16.toml"),
-                           "-o", str(tmp_path), "--device", "cpu"], capture_output=True, text=True,
-                          env=dict(os.environ, PYTHONPATH=str(ROOT)), timeout=300)
-    assert done.returncode == 0, done.stderr
-    assert DRIVER_NOTICE not in done.stderr + done.stdout
-    assert "Warp 1." not in done.stdout  # no start-up banner either
-
-
 @pytest.mark.skipif(bool(GPUS), reason="a CUDA device is present: no notice to show")
 def test_asking_for_cuda_keeps_the_notice(tmp_path):
     done = subprocess.run([sys.executable, "-m", "warp_mas", "render", str(SCENES / "paper_fig08_rays16.toml"),
@@ -111,7 +102,8 @@ def test_asking_for_cuda_keeps_the_notice(tmp_path):
 
 
 def test_first_run_announces_compilation(tmp_path):
-    """A fresh kernel cache: the first run says it compiles, the second does not."""
+    """A fresh kernel cache: the first run says it compiles, the second does not; neither
+    prints Warp's CUDA driver notice or banner."""
     env = dict(os.environ, PYTHONPATH=str(ROOT), WARP_CACHE_PATH=str(tmp_path / "cache"))
     command = [sys.executable, "-m", "warp_mas", "render", str(SCENES / "paper_fig08_rays16.toml"),
                "-o", str(tmp_path / "out"), "--device", DEVICE]
@@ -125,6 +117,8 @@ def test_first_run_announces_compilation(tmp_path):
         k for k, line in enumerate(lines) if line.startswith("propagated "))
     assert any(line.startswith("compiled Warp kernels in ") for line in lines)
     assert "compil" not in second.stdout
+    for run in (first, second):  # on a CPU-only machine: no CUDA driver notice, no Warp banner
+        assert DRIVER_NOTICE not in run.stdout + run.stderr and "Warp 1." not in run.stdout
 
 
 @pytest.mark.parametrize("tasks, launch", [

@@ -6,6 +6,7 @@ surfaces, semi-opaque cells an absorbing, lit medium (see ``warp_mas.render.view
 """
 
 from .camera import Camera
+from .image import ViewImage
 from .view import ViewRenderer, render_view
 
-__all__ = ["Camera", "ViewRenderer", "render_view"]
+__all__ = ["Camera", "ViewImage", "ViewRenderer", "render_view"]

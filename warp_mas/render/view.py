@@ -44,6 +44,7 @@ from ..device_scene import absorbing_box
 from ..result import Result
 from ..scene import Scene
 from .camera import Camera
+from .image import ViewImage
 
 wp.set_module_options({"enable_backward": False})
 
@@ -372,13 +373,14 @@ class ViewRenderer:
 
     def render(self, camera: Camera | None = None, *, background="sky", exposure: float = 1.0,
                ambient: float = 0.1, albedo: float = 0.5) -> np.ndarray:
-        """The view from ``camera`` (default ``Camera.from_scene``), float32 ``(h, w, 3)``."""
+        """The view from ``camera`` (default ``Camera.from_scene``), float32 ``(h, w, 3)``, as a
+        :class:`~warp_mas.render.image.ViewImage` (an ndarray that notebooks show as a picture)."""
         camera = _check_camera(self.scene, camera)
         _check_options(exposure, ambient, albedo)
         _background(background)
         image = wp.empty(camera.size, dtype=wp.vec3, device=self.device)
         self.launch(camera, image, background=background, exposure=exposure, ambient=ambient, albedo=albedo)
-        return image.numpy()
+        return image.numpy().view(ViewImage)
 
 
 def render_view(
@@ -423,8 +425,8 @@ def render_view(
 
     Returns
     -------
-    ndarray of float32, shape ``(h, w, 3)``
-        Linear HDR RGB; row 0 is the top of the image.
+    ViewImage (an ndarray) of float32, shape ``(h, w, 3)``
+        Linear HDR RGB; row 0 is the top of the image. A notebook shows it tone-mapped.
 
     Raises
     ------
