@@ -59,7 +59,7 @@ class Progress:
                 return
             from tqdm import tqdm
 
-            self.bar = tqdm(total=total, desc=f"  {self.label}", unit=self.unit, file=self.stream,
+            self.bar = tqdm(total=total, initial=done, desc=f"  {self.label}", unit=self.unit, file=self.stream,
                             **self.BAR_OPTIONS)
         self.bar.update(done - self.bar.n)
         if done >= total:
