@@ -125,6 +125,10 @@ def test_first_run_announces_compilation(tmp_path):
     (("bresenham",), "wm.propagate(scene, 'bresenham', device=DEVICE)"),
     (("exact",), "wm.propagate(scene, 'exact', device=DEVICE)"),
     (("exact",), "wm.propagate(scene, 'exact', device=DEVICE, per_light=False)"),
+    (("bresenham", "incremental"), "p = wm.Propagator(scene, 'bresenham', device=DEVICE); p.run(); "
+                                    "p.update(absorption=scene.absorption[::-1].copy()); p.run()"),
+    (("exact", "incremental"), "p = wm.Propagator(scene, 'exact', device=DEVICE); p.run(); "
+                                "p.update(absorption=scene.absorption[::-1].copy()); p.run()"),
     (("bresenham", "view"), "wm.render_view(scene, wm.propagate(scene, device=DEVICE), wm.Camera((6, -20, 6), (6, 6, 6), size=(8, 8)), "
                               "device=DEVICE)"),
 ])

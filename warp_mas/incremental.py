@@ -90,6 +90,7 @@ import warp as wp
 from .blackboard import Blackboard
 from .device_scene import DeviceScene, extinction_of, transmission_of
 from .kernels import affected as ka
+from .kernel_cache import load_kernels, modules_for
 from .kernels.exact import BRICK_SIZE, brick_count
 from .propagate import cast_bresenham, cast_exact, exact_work, make_result, resolve_settings, shade
 from .result import Result
@@ -337,6 +338,7 @@ class Propagator:
         self._dscene = DeviceScene(scene, device)
         ds = self._dscene
         self.device = ds.device
+        load_kernels(modules_for(method, "incremental"), self.device)  # compiling stays out of frame times
         self._grid = ds.grid
         self._shape3 = ds.shape3
         self._absorption = np.array(scene.absorption, dtype=np.float32, order="C", copy=True)
