@@ -215,6 +215,17 @@ def leaves(values: np.ndarray):
     return index.astype(np.int64), active[keep], tiled[keep]
 
 
+def active_bbox(values: np.ndarray) -> tuple[tuple[int, int, int], tuple[int, int, int]]:
+    """Index bounds (inclusive) of the voxels that are not 0 in every component."""
+    on = values != 0 if values.ndim == 3 else np.any(values != 0, axis=-1)
+    lo, hi = [], []
+    for axis in range(3):
+        where = np.flatnonzero(on.any(axis=tuple(a for a in range(3) if a != axis)))
+        lo.append(int(where[0]))
+        hi.append(int(where[-1]))
+    return tuple(lo), tuple(hi)
+
+
 def _tree(origins: np.ndarray):
     """Group leaf indices under their internal nodes: ``{upper origin: {lower origin: [leaf
     indices]}}``, every level in ascending order (the order of the file)."""
@@ -249,10 +260,7 @@ def grid_payload(grid: Grid, voxel_size: float, translation, codec: str) -> tupl
     meta = {"name": grid.name, "class": grid.grid_class, "is_saved_as_half_float": False,
             "file_compression": codec, "file_voxel_count": int(masks.sum())}
     if len(origins):
-        voxels = origins[:, None, :] + np.stack(np.unravel_index(np.arange(LEAF_VOXELS), (8, 8, 8)), axis=1)[None]
-        on = voxels[masks]
-        meta["file_bbox_min"] = tuple(int(v) for v in on.min(axis=0))
-        meta["file_bbox_max"] = tuple(int(v) for v in on.max(axis=0))
+        meta["file_bbox_min"], meta["file_bbox_max"] = active_bbox(grid.values)
     if grid.vector_type is not None:
         meta["vector_type"] = grid.vector_type
     meta.update(grid.metadata)
