@@ -120,6 +120,12 @@ def test_openvdb_reads_every_grid(openvdb_reader, room, tmp_path, compression):
     # inactive voxels are the empty cells: only absorbing cells are active in the fog volume
     assert grids["density"]["active"] == int(np.count_nonzero(a.max(axis=-1)))
     assert grids["shading"]["active"] == int(np.count_nonzero(result.shading.max(axis=-1)))
+    # the bounds OpenVDB's tools show without loading the voxels, in (i, j, k)
+    ijk = np.argwhere(xyz(a.max(axis=-1)) > 0)
+    assert grids["density"]["metadata"]["file_bbox_min"] == str(tuple(int(v) for v in ijk.min(axis=0)))
+    assert grids["density"]["metadata"]["file_bbox_max"] == str(tuple(int(v) for v in ijk.max(axis=0)))
+    assert grids["density"]["metadata"]["file_voxel_count"] == str(len(ijk))
+    assert grids["density"]["bbox"] == [list(ijk.min(axis=0)), list(ijk.max(axis=0))]
     # transform: voxel centres at the cell centres, world = origin + (index + 0.5) * voxel size
     for grid in grids.values():
         assert grid["voxel_size"] == [0.25, 0.25, 0.25]
