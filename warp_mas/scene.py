@@ -1,7 +1,7 @@
 """Step 1 of the paper, scene initialisation: the absorption grid (object agents) and the
 point lights (light agents), validated once so that every later step can trust them.
 
-Coordinates follow ``CONVENTIONS.md``: array-axis order, ``(y, x)`` in 2D and ``(z, y, x)`` in
+Coordinates follow ``docs/conventions.md``: array-axis order, ``(y, x)`` in 2D and ``(z, y, x)`` in
 3D; cell ``(i, j)`` covers ``[i, i+1) x [j, j+1)``; one cell is one unit of length.
 """
 
@@ -154,6 +154,16 @@ class Scene:
     @property
     def light_intensities(self) -> np.ndarray:
         return np.array([light.intensity for light in self.lights], dtype=np.float32)
+
+    def __repr__(self) -> str:
+        from .describe import nbytes_text, plural, range_text, shape_text
+
+        extra = "".join([f", {plural(len(self.objects), 'object')}" if self.objects else "",
+                         f", {len(self.animation)} keyframe table(s)" if self.animation else "",
+                         ", camera" if self.camera else "",
+                         f", voxel_size={self.voxel_size:g}" if self.voxel_size != 1.0 else ""])
+        return (f"Scene({self.name!r}, {shape_text(self.shape)} grid, {plural(len(self.lights), 'light')}, "
+                f"absorption {range_text(self.absorption)}{extra}, {nbytes_text(self.absorption.nbytes)})")
 
     def replace(self, **changes) -> "Scene":
         """Return a copy of the scene with some fields replaced (and validated again)."""
