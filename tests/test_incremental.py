@@ -14,7 +14,8 @@ from warp_mas.device_scene import DeviceScene, absorbing_box
 from warp_mas.incremental import Propagator, changed_boxes, dilate, shadow_window
 from warp_mas.kernels import affected as ka
 from warp_mas.objects import Box, Disk, Sphere, rasterize
-from warp_mas.propagate import cast_bresenham, shade
+from warp_mas.kernels.shading import vec3l
+from warp_mas.propagate import cast_bresenham, scene_constants, shade
 
 from devices import DEVICE
 
@@ -152,8 +153,9 @@ def test_shade_window_equals_the_shading_kernel():
     lo, hi = (2, 3, 4), (9, 20, 13)
     wp.launch(ka.shade_window, dim=int(np.prod(np.subtract(hi, lo))),
               inputs=[bb.records, ds.shape_vec, wp.vec3i(*lo), wp.vec3i(*np.subtract(hi, lo)),
-                      ds.light_positions64, ds.light_radiance, ds.light_falloff, 0.5],
-              outputs=[per_light, shading], device=DEVICE)
+                      ds.light_positions64, ds.light_radiance, ds.light_falloff,
+                      *map(wp.float64, scene_constants(ds, "mean"))],
+              outputs=[per_light, shading, wp.empty(0, dtype=vec3l, device=DEVICE)], device=DEVICE)
     window = tuple(slice(a, b) for a, b in zip(lo, hi))
     ref = reference[1].numpy().reshape(scene.shape + (3,))
     got = shading.numpy().reshape(scene.shape + (3,))

@@ -254,8 +254,26 @@ def test_lights_in_batches_give_the_combined_shading(method, monkeypatch):
     monkeypatch.setattr(wmp, "BATCH_BYTES", budget)
     combined = wm.propagate(scene, method=method, device=DEVICE, per_light=False)
     assert combined.per_light is None and combined.blackboard is None
-    np.testing.assert_allclose(combined.shading, full.shading, rtol=1e-6, atol=1e-7)
+    # the lights' sum is fixed point: batches add up to the one-launch shading bit for bit
+    np.testing.assert_array_equal(combined.shading, full.shading)
     assert combined.stats["work"] == full.stats["work"]
+
+
+@pytest.mark.parametrize("combine", ["mean", "sum"])
+def test_combined_shading_does_not_depend_on_the_order_of_the_lights(combine):
+    """The lights' fixed-point sum is exact, so no order of the lights can round it differently
+    (what lets batches of lights on other devices or workers add up to the same shading; a
+    float64 sum rounded to float32 differs only now and then, too rarely for a test to see)."""
+    scene = random_scene(8, (7, 9, 10), 9)
+    order = np.random.default_rng(3).permutation(len(scene.lights))
+    shuffled = scene.replace(lights=[scene.lights[i] for i in order])
+    a = wm.propagate(scene, method="exact", combine=combine, device=DEVICE)
+    b = wm.propagate(shuffled, method="exact", combine=combine, device=DEVICE)
+    np.testing.assert_array_equal(a.shading, b.shading)
+    np.testing.assert_array_equal(a.per_light[order], b.per_light)
+    # and it is the float64 sum of the per-light values to float32 rounding
+    expected = a.per_light.astype(np.float64).sum(axis=0) / (len(order) if combine == "mean" else 1)
+    np.testing.assert_allclose(a.shading, expected, rtol=2e-7, atol=1e-12)
 
 
 @pytest.mark.skipif(not GPUS, reason="no CUDA device")

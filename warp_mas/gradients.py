@@ -28,7 +28,7 @@ from .device_scene import DeviceScene, make_bricks
 from .kernels import adjoints as ka
 from .kernels import bresenham as kb
 from .kernels import exact as ke
-from .propagate import launch_shade, resolve_settings
+from .propagate import combine_constants, launch_shade, resolve_settings
 from .scene import Scene
 
 #: Cells per thread of the reductions (shading adjoint, absorbing box).
@@ -145,7 +145,8 @@ class DifferentiablePropagation:
                       outputs=[blackboard.records], device=dev, record_tape=False)
         per_light = wp.empty((nl, n), dtype=wp.vec3, device=dev, requires_grad=requires_grad)
         shading = wp.empty(n, dtype=wp.vec3, device=dev, requires_grad=requires_grad)
-        launch_shade(ds, blackboard, radiance, self.weight, per_light, shading, record_tape=False)
+        constants = combine_constants(radiance.numpy(), ds.light_falloff.numpy(), self.combine, nl)
+        launch_shade(ds, blackboard, radiance, constants, per_light, shading, record_tape=False)
         return ForwardState(absorption, transmission, extinction, box_lo, box_hi, radiance, blackboard, per_light,
                             shading, bricks)
 

@@ -91,7 +91,8 @@ from .blackboard import Blackboard
 from .device_scene import DeviceScene, extinction_of, transmission_of
 from .kernels import affected as ka
 from .kernels.exact import BRICK_SIZE, brick_count
-from .propagate import cast_bresenham, cast_exact, exact_work, make_result, resolve_settings, shade
+from .kernels.shading import vec3l
+from .propagate import cast_bresenham, cast_exact, exact_work, make_result, resolve_settings, scene_constants, shade
 from .result import Result
 from .scene import Scene, validate_absorption
 
@@ -896,13 +897,13 @@ class Propagator:
             shade(ds, bb, self.combine, *self._outputs)
             return n_window
         per_light, shading = self._outputs
-        weight = 1.0 / ds.n_lights if self.combine == "mean" else 1.0
+        scale, factor = scene_constants(ds, self.combine)
         lo, hi = window
         wp.launch(ka.shade_window, dim=n_window,
                   inputs=[bb.records, ds.shape_vec, wp.vec3i(*lo),
                           wp.vec3i(*np.subtract(hi, lo)), ds.light_positions64, ds.light_radiance, ds.light_falloff,
-                          weight],
-                  outputs=[per_light, shading], device=self.device)
+                          wp.float64(scale), wp.float64(factor)],
+                  outputs=[per_light, shading, wp.empty(0, dtype=vec3l, device=self.device)], device=self.device)
         return n_window
 
 

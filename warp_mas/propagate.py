@@ -7,6 +7,7 @@ shared with the incremental ``Propagator`` and the gradient code.
 
 from __future__ import annotations
 
+import math
 import time
 from numbers import Integral
 
@@ -73,41 +74,86 @@ def cast_exact(dscene: DeviceScene, blackboard: Blackboard, cell_ids: wp.array, 
     )
 
 
-def launch_shade(dscene: DeviceScene, blackboard: Blackboard, radiance: wp.array, weight: float, per_light: wp.array,
-                 shading: wp.array, record_tape: bool = True):
-    """Launch the shading reduction: a row of cells per thread on the CPU, a cell on a GPU."""
+def combine_constants(radiance: np.ndarray, falloff_codes, combine: str, n_lights: int) -> tuple[float, float]:
+    """``(scale, factor)`` of the fixed-point combination (``warp_mas.kernels.shading``) of the
+    lights with these ``radiance`` (``(n, 3)``) and falloff codes: ``scale`` the largest power of
+    two for which the brightest possible sum stays below ``2**61``, ``factor`` the combine weight
+    (``1 / n_lights`` for ``"mean"``) over ``scale``. Chosen from all of a scene's lights, so
+    that every batch of them, on any device or worker, sums in the same units.
+
+    A scene of one light has no sum to reorder: ``(0.0, 1.0)``, and its shading is exactly its
+    one light's (the two can share a buffer)."""
+    if n_lights == 1:
+        return 0.0, 1.0
+    radiance = np.asarray(radiance, dtype=np.float64).reshape(-1, 3)
+    peak = np.array([ks.FALLOFF_MAX[int(code)] for code in np.asarray(falloff_codes).ravel()], np.float64)
+    bound = float((np.maximum(radiance.max(axis=1, initial=0.0), 0.0) * peak).sum()) if len(peak) else 0.0
+    exponent = math.frexp(bound)[1] if bound > 0 else 0  # bound < 2**exponent
+    scale = math.ldexp(1.0, 61 - exponent)
+    weight = 1.0 / n_lights if combine == "mean" else 1.0
+    return scale, weight / scale
+
+
+def scene_constants(dscene: DeviceScene, combine: str) -> tuple[float, float]:
+    """``combine_constants`` of all the lights of ``dscene``."""
+    return combine_constants(dscene.radiance_np, dscene.light_falloff.numpy(), combine, dscene.n_lights)
+
+
+#: A zero-length fixed-point array: "write the shading, do not accumulate" (``shade_cell``).
+def _no_fixed(device) -> wp.array:
+    return wp.empty(0, dtype=ks.vec3l, device=device)
+
+
+def launch_shade(dscene: DeviceScene, blackboard: Blackboard, radiance: wp.array, constants: tuple[float, float],
+                 per_light: wp.array, shading: wp.array | None, record_tape: bool = True, fixed: wp.array | None = None):
+    """Launch the shading reduction: a row of cells per thread on the CPU, a cell on a GPU.
+
+    ``constants`` is ``(scale, factor)`` (``combine_constants``). With ``fixed`` the lights'
+    fixed-point sum is added to it instead of writing ``shading``."""
     nz, ny, nx = dscene.shape3
     span = ks.row_span(dscene.device, nx)
+    scale, factor = constants
+    if shading is None:
+        shading = wp.empty(0, dtype=wp.vec3, device=dscene.device)
     wp.launch(
         ks.shade,
         dim=(nz, ny, (nx + span - 1) // span),
         inputs=[blackboard.records, dscene.shape_vec, dscene.light_positions64,
-                radiance, dscene.light_falloff, float(weight), span],
-        outputs=[per_light, shading],
+                radiance, dscene.light_falloff, wp.float64(scale), wp.float64(factor), span],
+        outputs=[per_light, shading, _no_fixed(dscene.device) if fixed is None else fixed],
         device=dscene.device,
         record_tape=record_tape,
     )
 
 
 def shade(dscene: DeviceScene, blackboard: Blackboard, combine: str, per_light=None, shading=None, *,
-          n_lights_total: int | None = None):
+          constants: tuple[float, float] | None = None, fixed: wp.array | None = None):
     """Reduce the blackboard to ``(per_light, shading)`` device arrays (allocated if not given).
 
-    ``n_lights_total`` is the number of lights the mean divides by when ``dscene`` holds only a
-    batch of them (default: its own count).
+    ``constants``: ``(scale, factor)`` when ``dscene`` holds only a batch of a scene's lights
+    (``combine_constants`` of all of them; default: of ``dscene``'s own). With ``fixed`` the
+    batch's fixed-point sum is added to it and ``shading`` is neither allocated nor written.
     """
-    weight = 1.0 / (n_lights_total or dscene.n_lights) if combine == "mean" else 1.0
-    if per_light is None and shading is None and dscene.n_lights == 1 and weight == 1.0:
+    constants = scene_constants(dscene, combine) if constants is None else constants
+    if fixed is None and per_light is None and shading is None and dscene.n_lights == 1 and constants == (0.0, 1.0):
         # one light: its hard shading is the combined shading, so both are one array (the
         # kernel writes the same value through both names)
         shading = wp.empty(dscene.n_cells, dtype=wp.vec3, device=dscene.device)
         per_light = shading.reshape((1, dscene.n_cells))
     if per_light is None:
         per_light = wp.empty((dscene.n_lights, dscene.n_cells), dtype=wp.vec3, device=dscene.device)
-    if shading is None:
+    if shading is None and fixed is None:
         shading = wp.empty(dscene.n_cells, dtype=wp.vec3, device=dscene.device)
-    launch_shade(dscene, blackboard, dscene.light_radiance, weight, per_light, shading)
+    launch_shade(dscene, blackboard, dscene.light_radiance, constants, per_light, shading, fixed=fixed)
     return per_light, shading
+
+
+def finish_fixed(fixed: wp.array, factor: float) -> wp.array:
+    """The float32 shading of fixed-point totals (``ks.finish_fixed``), on their device."""
+    shading = wp.empty(fixed.shape[0], dtype=wp.vec3, device=fixed.device)
+    wp.launch(ks.finish_fixed, dim=fixed.shape[0], inputs=[fixed, wp.float64(factor)], outputs=[shading],
+              device=fixed.device)
+    return shading
 
 
 def exact_work(dscene: DeviceScene, cell_ids: np.ndarray | None, samples: int) -> int:
@@ -179,15 +225,21 @@ def cast(dscene: DeviceScene, blackboard: Blackboard, method: str, samples: int,
 
 
 def propagate_combined(dscene: DeviceScene, method: str, combine: str, samples: int, progress=None,
-                       batch_bytes: int | None = None):
+                       batch_bytes: int | None = None, *, constants: tuple[float, float] | None = None,
+                       n_done: int = 0, n_total: int | None = None):
     """The combined shading only, lights propagated in batches whose blackboard fits
-    ``batch_bytes``. Returns ``(shading, work)``."""
+    ``batch_bytes``. Returns ``(fixed, work)``: the lights' fixed-point sum (``(n_cells,)``
+    ``vec3l``; ``finish_fixed`` makes it a shading) and the cells visited.
+
+    ``constants`` (default: of ``dscene``'s lights) when ``dscene`` is a batch of a larger
+    scene; ``progress(n_done + lights done, n_total)`` after each batch."""
     batch_bytes = BATCH_BYTES if batch_bytes is None else batch_bytes
+    constants = scene_constants(dscene, combine) if constants is None else constants
+    n_total = dscene.n_lights if n_total is None else n_total
     per_cell = 4 * 8 + 3 * 4  # blackboard record and per-light value
     batch = int(max(1, min(dscene.n_lights, batch_bytes // max(1, dscene.n_cells * per_cell))))
     _ = dscene.transmission if method == "bresenham" else (dscene.extinction, dscene.bricks)  # shared by batches
-    total = wp.zeros(dscene.n_cells, dtype=wp.vec3, device=dscene.device)
-    part = wp.empty(dscene.n_cells, dtype=wp.vec3, device=dscene.device)
+    fixed = wp.zeros(dscene.n_cells, dtype=ks.vec3l, device=dscene.device)
     per_light = wp.empty((batch, dscene.n_cells), dtype=wp.vec3, device=dscene.device)
     blackboard = Blackboard(batch, dscene.grid, dscene.device)
     work = 0
@@ -199,13 +251,12 @@ def propagate_combined(dscene: DeviceScene, method: str, combine: str, samples: 
         else:
             blackboard.zero()
         cast(sub, blackboard, method, samples)
-        shade(sub, blackboard, combine, per_light, part, n_lights_total=dscene.n_lights)
-        wp.launch(ks.accumulate, dim=dscene.n_cells, inputs=[part], outputs=[total], device=dscene.device)
+        shade(sub, blackboard, combine, per_light, constants=constants, fixed=fixed)
         work += int(blackboard.ray_count.sum()) if method == "bresenham" else exact_work(sub, None, samples)
         if progress is not None:
             wp.synchronize_device(dscene.device)
-            progress(min(lo + batch, dscene.n_lights), dscene.n_lights)
-    return total, work
+            progress(n_done + min(lo + batch, dscene.n_lights), n_total)
+    return fixed, work
 
 
 def propagate(scene: Scene, method: str | None = None, combine: str | None = None, *, samples: int | None = None,
@@ -250,7 +301,8 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
     start = time.perf_counter()
     dscene = DeviceScene(scene, device)
     if not per_light:
-        shading, work = propagate_combined(dscene, method, combine, samples, progress)
+        fixed, work = propagate_combined(dscene, method, combine, samples, progress)
+        shading = finish_fixed(fixed, scene_constants(dscene, combine)[1])
         result = Result(shading=shading.numpy().reshape(dscene.grid + (3,)), per_light=None, blackboard=None,
                         method=method, combine=combine, lights=list(scene.lights), voxel_size=scene.voxel_size,
                         origin=tuple(scene.origin), name=scene.name, samples=samples)

@@ -31,7 +31,7 @@ import warp as wp
 from .bresenham import bresenham_start, bresenham_step, cell_index
 from .records import to_record, vec4l
 from .exact import clip_to_box
-from .shading import shade_cell
+from .shading import shade_cell, vec3l
 
 
 @wp.func
@@ -270,9 +270,11 @@ def shade_window(
     light_positions: wp.array(dtype=wp.vec3d),
     light_radiance: wp.array(dtype=wp.vec3),
     light_falloff: wp.array(dtype=wp.int32),
-    combine_weight: float,
+    scale: wp.float64,
+    factor: wp.float64,
     per_light: wp.array2d(dtype=wp.vec3),
     shading: wp.array(dtype=wp.vec3),
+    fixed: wp.array(dtype=vec3l),
 ):
     """``warp_mas.kernels.shading.shade`` restricted to the cells of a box window (the same
     ``shade_cell``, so the values are those of a full shading pass)."""
@@ -281,4 +283,4 @@ def shade_window(
     y = window_lo[1] + (k / window_shape[2]) % window_shape[1]
     x = window_lo[2] + k % window_shape[2]
     shade_cell(records, shape, z, y, x, light_positions, light_radiance, light_falloff,
-               combine_weight, per_light, shading)
+               scale, factor, per_light, shading, fixed)

@@ -4,6 +4,13 @@ Per light and cell, the mean transmittance of the rays (or sub-cell samples) rec
 times the light's ``intensity * color`` and distance falloff; then the lights are combined
 (mean: the paper's soft-shadow composition; sum: irradiance). The blackboard holds fixed-point
 sums, so the result does not depend on the order rays were deposited in.
+
+The lights' combination is fixed point too: each light's value (float64) is rounded to an
+integer multiple of ``1 / scale`` and the integers are summed, so the combined shading is the
+same whichever lights are summed first -- in one launch, in batches of lights on one device, or
+in batches on the workers of a cluster whose integer totals are added afterwards. ``scale`` is
+a power of two chosen from all the scene's lights (``warp_mas.propagate.combine_constants``) so
+that no sum can overflow; what is lost is below ``2**-61`` times the brightest possible sum.
 """
 
 import warp as wp
@@ -19,6 +26,28 @@ FALLOFF_CODES = {"none": 0, "inverse": 1, "inverse_square": 2}
 
 #: Distances below half a cell are clamped so that the light's own cell stays finite.
 MIN_DISTANCE = wp.constant(0.5)
+
+#: The largest value ``falloff_factor`` takes per falloff code (at ``MIN_DISTANCE``).
+FALLOFF_MAX = {0: 1.0, 1: 2.0, 2: 4.0}
+
+#: The combined shading's fixed-point sums: ``(r, g, b)`` as int64, in units of ``1 / scale``.
+vec3l = wp.types.vector(length=3, dtype=wp.int64)
+
+
+@wp.func
+def to_fixed(value: wp.vec3d, scale: wp.float64) -> vec3l:
+    """``value * scale`` rounded to the nearest integer (values are >= 0)."""
+    half = wp.float64(0.5)
+    return vec3l(wp.int64(value[0] * scale + half), wp.int64(value[1] * scale + half),
+                 wp.int64(value[2] * scale + half))
+
+
+@wp.func
+def from_fixed(total: vec3l, factor: wp.float64) -> wp.vec3:
+    """The float32 shading of a fixed-point total: ``total * factor`` (``factor``: the combine
+    weight over ``scale``), one rounding from float64. NumPy's ``(total.astype(float64) *
+    factor).astype(float32)`` is the same arithmetic (``warp_mas.distributed`` relies on it)."""
+    return wp.vec3(wp.vec3d(wp.float64(total[0]), wp.float64(total[1]), wp.float64(total[2])) * factor)
 
 
 @wp.func
@@ -42,22 +71,38 @@ def shade_cell(
     light_positions: wp.array(dtype=wp.vec3d),
     light_radiance: wp.array(dtype=wp.vec3),
     light_falloff: wp.array(dtype=wp.int32),
-    combine_weight: float,
+    scale: wp.float64,
+    factor: wp.float64,
     per_light: wp.array2d(dtype=wp.vec3),
     shading: wp.array(dtype=wp.vec3),
+    fixed: wp.array(dtype=vec3l),
 ):
-    """Cell ``(z, y, x)``'s hard shading per light and their weighted sum (float64 inside,
-    rounded to float32 once; light positions in float64 so that the falloff is exact)."""
+    """Cell ``(z, y, x)``'s hard shading per light (float64 inside, rounded to float32 once;
+    light positions in float64 so that the falloff is exact) and their combination: written to
+    ``shading`` (``from_fixed(sum, factor)``), or, where ``fixed`` is not empty, the fixed-point
+    sum added to ``fixed`` (a batch of lights; ``from_fixed`` once every batch is in).
+
+    ``scale == 0`` (a scene of one light, where no sum can be reordered): ``shading`` is the
+    light's value times ``factor``, rounded once, like ``per_light``."""
     c = (z * shape[1] + y) * shape[2] + x
     centre = wp.vec3d(wp.float64(z) + wp.float64(0.5), wp.float64(y) + wp.float64(0.5), wp.float64(x) + wp.float64(0.5))
-    total = wp.vec3d(wp.float64(0.0))
+    total = vec3l(wp.int64(0), wp.int64(0), wp.int64(0))
+    plain = wp.vec3d(wp.float64(0.0))
     for l in range(light_positions.shape[0]):
         t = mean_transmittance(records[l, c])
         f = falloff_factor(light_falloff[l], light_positions[l], centre)
         value = wp.cw_mul(wp.vec3d(light_radiance[l]), t) * f
         per_light[l, c] = wp.vec3(value)
-        total += value
-    shading[c] = wp.vec3(total * wp.float64(combine_weight))
+        if scale > wp.float64(0.0):
+            total += to_fixed(value, scale)
+        else:
+            plain += value
+    if fixed.shape[0] > 0:
+        fixed[c] = fixed[c] + total
+    elif scale > wp.float64(0.0):
+        shading[c] = from_fixed(total, factor)
+    else:
+        shading[c] = wp.vec3(plain * factor)
 
 
 @wp.kernel(enable_backward=False)
@@ -67,10 +112,12 @@ def shade(
     light_positions: wp.array(dtype=wp.vec3d),
     light_radiance: wp.array(dtype=wp.vec3),
     light_falloff: wp.array(dtype=wp.int32),
-    combine_weight: float,
+    scale: wp.float64,
+    factor: wp.float64,
     span: int,
     per_light: wp.array2d(dtype=wp.vec3),
     shading: wp.array(dtype=wp.vec3),
+    fixed: wp.array(dtype=vec3l),
 ):
     """Every light's hard shading and their combination, for the ``span`` cells of row
     ``(z, y)`` from ``x = k * span`` (a launch over ``(nz, ny, ceil(nx / span))``). A whole row
@@ -78,11 +125,11 @@ def shade(
     z, y, k = wp.tid()
     for x in range(k * span, wp.min((k + 1) * span, shape[2])):
         shade_cell(records, shape, z, y, x, light_positions, light_radiance, light_falloff,
-                   combine_weight, per_light, shading)
+                   scale, factor, per_light, shading, fixed)
 
 
 @wp.kernel(enable_backward=False)
-def accumulate(part: wp.array(dtype=wp.vec3), total: wp.array(dtype=wp.vec3)):
-    """``total += part``: combines the shadings of batches of lights."""
+def finish_fixed(fixed: wp.array(dtype=vec3l), factor: wp.float64, shading: wp.array(dtype=wp.vec3)):
+    """The shading of fixed-point totals summed over batches of lights."""
     c = wp.tid()
-    total[c] = total[c] + part[c]
+    shading[c] = from_fixed(fixed[c], factor)
