@@ -260,7 +260,7 @@ def propagate_combined(dscene: DeviceScene, method: str, combine: str, samples: 
 
 
 def propagate(scene: Scene, method: str | None = None, combine: str | None = None, *, samples: int | None = None,
-              device=None, per_light: bool = True, progress=None) -> Result:
+              device=None, per_light: bool = True, progress=None, client=None) -> Result:
     """Propagate every light through the scene and compute its shading.
 
     Parameters
@@ -285,6 +285,11 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
         combined shading is kept (``result.per_light`` and ``result.blackboard`` are None) and
         the lights are propagated in batches whose blackboard fits ``BATCH_BYTES``: for many
         lights in large 3D grids.
+    client : dask.distributed.Client, optional
+        Spread the lights over the workers of a Dask cluster (``warp_mas.distributed``, which
+        has the finer controls): the same shading, bit for bit, as a local run on the same kind
+        of device; ``result.blackboard`` is then None (the blackboards stay on the workers), and
+        ``device`` is the device every worker uses (default: each worker's own default).
     progress : callable, optional
         ``progress(done, total)``, called as slices of the rays (or cells) finish; the launch is
         then split into about 20 slices.
@@ -295,6 +300,11 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
         ``shading`` (grid + (3,)), ``per_light`` ((n_lights,) + grid + (3,)), ``blackboard`` and
         ``stats`` (``seconds``, ``work``: cells visited by all rays, ``full``: True).
     """
+    if client is not None:
+        from .distributed import propagate_on
+
+        return propagate_on(client, scene, method, combine, samples=samples, device=device, per_light=per_light,
+                            progress=progress)
     method, combine, samples = resolve_settings(scene, method, combine, samples)
     if not isinstance(per_light, bool):
         raise TypeError(f"per_light must be True or False, got {per_light!r}")
