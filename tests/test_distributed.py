@@ -1,0 +1,185 @@
+"""``warp_mas.distributed``: lights and animation frames on a Dask cluster of two worker processes.
+
+One ``LocalCluster(n_workers=2, threads_per_worker=1, processes=True)`` serves the whole module
+(starting one costs about a second and each fresh worker loads Warp). Every result is compared
+bit for bit with a local run of the same scene, which the integer (fixed-point) sums of the
+lights make possible.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import numpy as np
+import pytest
+
+distributed = pytest.importorskip("distributed")
+
+import warp_mas as wm  # noqa: E402
+from warp_mas import distributed as wmd  # noqa: E402
+
+from devices import DEVICE  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def client():
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                                       silence_logs=40)
+    client = distributed.Client(cluster)
+    try:
+        yield client
+    finally:
+        client.close()
+        cluster.close()
+
+
+def scene_with_lights(shape, n_lights, seed=0) -> wm.Scene:
+    """Opaque and tinted semi-opaque blocks, lights of every falloff, colour and intensity."""
+    rng = np.random.default_rng(seed)
+    a = np.zeros(shape + (3,), np.float32)
+    block = rng.integers(0, 4, size=shape)
+    a[block == 1] = 1.0
+    a[block == 2] = rng.uniform(0.0, 0.9, size=(int((block == 2).sum()), 3))
+    a[rng.random(shape) < 0.6] = 0.0
+    falloffs = ("none", "inverse", "inverse_square")
+    lights = [wm.PointLight(position=tuple(rng.uniform(0.05, 0.95, len(shape)) * np.array(shape)),
+                            color=tuple(rng.uniform(0.2, 1.0, 3)), intensity=float(rng.uniform(0.5, 3.0)),
+                            falloff=falloffs[i % 3]) for i in range(n_lights)]
+    return wm.Scene(absorption=a, lights=lights, name="distributed")
+
+
+@pytest.mark.parametrize("method", ["bresenham", "exact"])
+@pytest.mark.parametrize("per_light", [True, False])
+def test_lights_on_the_cluster_equal_a_local_run(client, method, per_light):
+    scene = scene_with_lights((9, 11, 13), 7, seed=1)
+    local = wm.propagate(scene, method=method, combine="mean", device=DEVICE, per_light=per_light)
+    seen = []
+    remote = wm.propagate(scene, method=method, combine="mean", device=DEVICE, per_light=per_light, client=client,
+                          progress=lambda done, total: seen.append((done, total)))
+    np.testing.assert_array_equal(remote.shading, local.shading)
+    if per_light:
+        np.testing.assert_array_equal(remote.per_light, local.per_light)
+    else:
+        assert remote.per_light is None
+    assert remote.blackboard is None
+    assert remote.stats["work"] == local.stats["work"]
+    assert remote.stats["tasks"] > 1 and remote.stats["workers"] == 2
+    assert seen[-1] == (7, 7) and [d for d, _ in seen] == sorted(d for d, _ in seen)
+
+
+@pytest.mark.parametrize("batch_lights", [1, 2, 5])
+def test_any_batches_give_the_same_sum(client, batch_lights):
+    """Batches of 1, 2 or 5 lights, summed in whatever order the workers finish: one shading."""
+    scene = scene_with_lights((30, 34), 9, seed=2)
+    local = wm.propagate(scene, method="exact", combine="sum", samples=2, device=DEVICE, per_light=False)
+    remote = wmd.propagate_on(client, scene, method="exact", combine="sum", samples=2, device=DEVICE,
+                              per_light=False, batch_lights=batch_lights)
+    assert remote.stats["tasks"] == -(-9 // batch_lights)
+    np.testing.assert_array_equal(remote.shading, local.shading)
+
+
+def test_one_light(client):
+    scene = scene_with_lights((12, 15), 1, seed=3)
+    local = wm.propagate(scene, method="bresenham", device=DEVICE)
+    remote = wm.propagate(scene, method="bresenham", device=DEVICE, client=client)
+    np.testing.assert_array_equal(remote.shading, local.shading)
+    np.testing.assert_array_equal(remote.per_light, local.per_light)
+
+
+def test_the_scene_is_scattered_once_to_every_worker(client, monkeypatch):
+    scene = scene_with_lights((8, 9, 10), 6, seed=4)
+    scattered, submitted = [], []
+    real_scatter, real_submit = client.scatter, client.submit
+
+    def scatter(data, **kwargs):
+        scattered.append((data, kwargs))
+        return real_scatter(data, **kwargs)
+
+    def submit(fn, *args, **kwargs):
+        submitted.append(args)
+        return real_submit(fn, *args, **kwargs)
+
+    monkeypatch.setattr(client, "scatter", scatter)
+    monkeypatch.setattr(client, "submit", submit)
+    wmd.propagate_on(client, scene, method="exact", device=DEVICE, batch_lights=1)
+    assert len(scattered) == 1 and scattered[0][0] is scene and scattered[0][1]["broadcast"] is True
+    assert len(submitted) >= 6
+    assert not any(isinstance(arg, wm.Scene) for args in submitted for arg in args)  # a future, not a copy
+
+
+def test_per_light_memory_is_checked_before_anything_runs(client):
+    scene = scene_with_lights((10, 10, 10), 4)
+    need = wmd.gather_bytes(4, 1000, per_light=True)
+    assert need == 1000 * 36 + 4 * 1000 * 12
+    before = set(client.who_has())
+    with pytest.raises(ValueError, match=r"per_light=True gathers .* max_gather_bytes=10,000"):
+        wmd.propagate_on(client, scene, per_light=True, max_gather_bytes=10_000)
+    assert set(client.who_has()) <= before  # nothing scattered, nothing submitted
+    small = wmd.propagate_on(client, scene, per_light=False, max_gather_bytes=need // 2, device=DEVICE)
+    assert small.per_light is None
+
+
+def test_bad_arguments_are_refused_before_any_work(client):
+    scene = scene_with_lights((6, 7), 3)
+    with pytest.raises(TypeError, match="client must be a dask.distributed.Client, got str"):
+        wm.propagate(scene, client="tcp://127.0.0.1:8786")
+    before = set(client.who_has())
+    with pytest.raises(ValueError, match="method"):
+        wm.propagate(scene, method="raytrace", client=client)
+    with pytest.raises(ValueError, match="batch_lights"):
+        wmd.propagate_on(client, scene, batch_lights=0)
+    assert set(client.who_has()) <= before
+
+
+def test_light_batches_cover_every_light_once():
+    for n, workers, cells in [(16, 2, 1000), (1000, 64, 512**3), (5, 8, 10), (7, 1, 1)]:
+        batches = wmd.light_batches(n, workers, cells)
+        lights = [l for lo, hi in batches for l in range(lo, hi)]
+        assert lights == list(range(n))
+        assert max(hi - lo for lo, hi in batches) * cells * 44 <= max(wmd.TASK_BYTES, cells * 44)
+    assert len(wmd.light_batches(16, 2, 1000)) == 2 * wmd.BATCHES_PER_WORKER
+    assert wmd.light_batches(1000, 64, 512**3) == [(l, l + 1) for l in range(1000)]  # 5.9 GB per light
+
+
+def _worker_pids(client) -> dict:
+    return client.run(os.getpid)
+
+
+def _keys_run_twice(client) -> set:
+    """Keys of ours the scheduler sent to a worker more than once (its transition log)."""
+    def sent(dask_scheduler):
+        return [str(t[0]) for t in dask_scheduler.transition_log if t[2] == "processing" and "warp-mas" in str(t[0])]
+
+    keys = client.run_on_scheduler(sent)
+    return {k for k in keys if keys.count(k) > 1}
+
+
+def test_a_worker_killed_mid_run_loses_and_double_counts_nothing(client):
+    """SIGKILL one worker process while it holds a batch: its tasks run again (on the other
+    worker, or the one its nanny restarts) and every batch still enters the sum once."""
+    scene = scene_with_lights((20, 22, 24), 10, seed=5)
+    local = wm.propagate(scene, method="exact", samples=2, device=DEVICE, per_light=False)
+    pids = _worker_pids(client)
+    killed = []
+
+    def kill_a_busy_worker(done, total):
+        if killed:
+            return
+        busy = [addr for addr, keys in client.processing().items() if keys]
+        victim = busy[0] if busy else next(iter(pids))
+        os.kill(pids[victim], signal.SIGKILL)
+        killed.append(pids[victim])
+
+    remote = wmd.propagate_on(client, scene, method="exact", samples=2, device=DEVICE, per_light=False,
+                              batch_lights=1, progress=kill_a_busy_worker)
+    assert killed
+    assert _keys_run_twice(client), "the kill should have cost work that was done again"
+    np.testing.assert_array_equal(remote.shading, local.shading)
+    assert remote.stats["work"] == local.stats["work"]
+    client.wait_for_workers(2, timeout=60)
+    deadline = time.monotonic() + 30
+    while killed[0] in _worker_pids(client).values() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert killed[0] not in _worker_pids(client).values()
