@@ -7,6 +7,7 @@ propagation into the ``blackboard``) and ``kernels.shading`` (shading computatio
 
 __version__ = "0.1.0"
 
+from .animate import animate  # a function named like its module: bound here, after the module
 from .blackboard import Blackboard
 from .propagate import propagate
 from .result import Result
@@ -32,7 +33,7 @@ _LAZY = {
     "Propagator": ("incremental", "Propagator"),
 }
 
-__all__ = ["__version__", "Blackboard", "EMPTY", "OPAQUE", "PointLight", "Result", "Scene", "propagate",
+__all__ = ["__version__", "animate", "Blackboard", "EMPTY", "OPAQUE", "PointLight", "Result", "Scene", "propagate",
            *sorted(_LAZY)]
 
 

@@ -91,10 +91,94 @@ def format_frame(record: dict) -> str:
     return line
 
 
+def frame_step(prop, scene, frame: int, *, camera=None, preview=None, slice_axis: int = 0, exposure: float = 0.0,
+               device=None):
+    """Move the animated objects of ``prop`` (a :class:`~warp_mas.incremental.Propagator` of
+    ``scene``) to their offsets at ``frame`` and propagate. Returns the result and the preview
+    image (uint8; None without ``preview``)."""
+    from . import animation
+
+    if scene.objects:
+        for index, offset in enumerate(animation.object_offsets(scene, frame)):
+            prop.move_object(index, offset)
+    result = prop.run()
+    image = None
+    if preview is not None:
+        view = None
+        if camera is not None:
+            from .render import render_view
+
+            view = render_view(scene.replace(absorption=prop.absorption), result, camera, device=device)
+        image = _preview_image(result.shading, slice_axis, exposure, view)
+    return result, image
+
+
+def frame_record(frame: int, stats: dict, full_work, start: float, exr_path) -> dict:
+    """The record :func:`animate` returns for one frame (``start``: ``time.perf_counter()``
+    when the frame began)."""
+    return {
+        "frame": frame,
+        "full": bool(stats["full"]),
+        "reason": stats.get("reason"),
+        "work": int(stats["work"]),
+        "work_ratio": None if not full_work else stats["work"] / full_work,
+        "steps": int(stats.get("steps", stats["work"])),
+        "rays": int(stats.get("rays", 0)),
+        "cells": int(stats.get("cells", 0)),
+        "changed_cells": int(stats.get("changed_cells", 0)),
+        "memory_bytes": int(stats.get("memory_bytes", 0)),
+        "seconds": float(stats["seconds"]),
+        "seconds_total": time.perf_counter() - start,
+        "exr": None if exr_path is None else str(exr_path),
+    }
+
+
+def write_frame(outdir: Path, stem: str, frame: int, result, image, *, write_exr: bool, preview, written: list):
+    """Write a frame's ``<stem>_NNNN.exr`` and (``preview="png"``) ``<stem>_NNNN.png``, each
+    path added to ``written`` before it is written. Returns the EXR path or None."""
+    exr_path = None
+    if write_exr:
+        from .io.exr import write_exr as _write_exr
+
+        exr_path = outdir / f"{stem}_{frame:04d}.exr"
+        written.append(exr_path)
+        _write_exr(exr_path, result)
+    if preview == "png":
+        from .io.preview import write_png
+
+        png = outdir / f"{stem}_{frame:04d}.png"
+        written.append(png)
+        write_png(png, image)
+    return exr_path
+
+
+def preview_camera(scene, preview, view):
+    """The camera of a 3D scene's previews (``view="camera"``), else None."""
+    if scene.ndim == 3 and view == "camera" and preview is not None:
+        from .render import Camera
+
+        return Camera.from_scene(scene)
+    return None
+
+
+def rollback(written: list, outdir: Path, created: bool):
+    """Remove the files of a failed run (and the folder, if the run created it)."""
+    for path in written:
+        try:
+            path.unlink()
+        except OSError:
+            pass
+    if created:
+        try:
+            outdir.rmdir()
+        except OSError:
+            pass
+
+
 def animate(scene, outdir, *, method: str | None = None, combine: str | None = None, samples: int | None = None,
             device=None, frames=None, write_exr: bool = True, preview: str | None = "gif", progress=None,
             memory_cap_bytes=None, exposure: float = 0.0, fps: float = 12.0, slice_axis: int = 0,
-            view: str = "camera") -> list[dict]:
+            view: str = "camera", client=None) -> list[dict]:
     """Propagate every frame of an animated scene incrementally and write the frames.
 
     Parameters
@@ -129,6 +213,12 @@ def animate(scene, outdir, *, method: str | None = None, combine: str | None = N
     view : {"camera", "slice"}, optional
         What a 3D preview shows: the scene through its ``[camera]`` (or the default framing,
         ``warp_mas.render``), or the middle slice of the shading volume.
+    client : dask.distributed.Client, optional
+        Spread the frames over a Dask cluster in contiguous chunks, each one incremental from
+        a full propagation of its first frame (``warp_mas.distributed.animate_on``, which has
+        the finer controls). The frames are those of a local run; this process writes every
+        file, as it does locally. ``device`` is then the device every worker uses (default:
+        each worker's own).
 
     Returns
     -------
@@ -138,8 +228,64 @@ def animate(scene, outdir, *, method: str | None = None, combine: str | None = N
         ``seconds`` (propagation), ``seconds_total`` (with the files) and ``exr`` (path or None).
         The preview is ``OUTDIR/<stem>.gif`` (or the per-frame PNGs).
     """
-    from . import animation
     from .incremental import Propagator
+
+    if client is not None:
+        from .distributed import animate_on
+
+        return animate_on(client, scene, outdir, method=method, combine=combine, samples=samples, device=device,
+                          frames=frames, write_exr=write_exr, preview=preview, progress=progress,
+                          memory_cap_bytes=memory_cap_bytes, exposure=exposure, fps=fps, slice_axis=slice_axis,
+                          view=view)
+    scene, source, outdir, preview, progress, chosen = check_arguments(
+        scene, outdir, frames=frames, write_exr=write_exr, preview=preview, progress=progress, view=view,
+        slice_axis=slice_axis)
+    stem = _stem(scene, source)
+    prop = Propagator(scene, method, combine, samples=samples, device=device, memory_cap_bytes=memory_cap_bytes)
+    if preview == "gif":
+        from .io.preview import write_gif  # checked now, not after the last frame
+    if write_exr:
+        from .io.exr import write_exr as _write_exr  # noqa: F401 (checked now)
+    if preview == "png":
+        from .io.preview import write_png  # noqa: F401
+
+    camera = preview_camera(scene, preview, view)
+    created = not outdir.exists()
+    written: list[Path] = []
+    records: list[dict] = []
+    images = []
+    full_work = None
+    try:
+        outdir.mkdir(parents=True, exist_ok=True)
+        for frame in chosen:
+            start = time.perf_counter()
+            result, image = frame_step(prop, scene, frame, camera=camera, preview=preview, slice_axis=slice_axis,
+                                       exposure=exposure, device=device)
+            if result.stats["full"]:
+                full_work = result.stats["work"]
+            exr_path = write_frame(outdir, stem, frame, result, image, write_exr=write_exr, preview=preview,
+                                   written=written)
+            if preview == "gif":
+                images.append(image)
+            record = frame_record(frame, result.stats, full_work, start, exr_path)
+            records.append(record)
+            if progress is not None:
+                progress(format_frame(record))
+            del result
+        if preview == "gif":
+            gif = outdir / f"{stem}.gif"
+            written.append(gif)
+            write_gif(gif, images, fps=fps)
+    except BaseException:
+        rollback(written, outdir, created)
+        raise
+    return records
+
+
+def check_arguments(scene, outdir, *, frames, write_exr, preview, progress, view, slice_axis):
+    """Validate :func:`animate`'s arguments (loading ``scene`` if it is a path). Returns
+    ``(scene, source path or None, outdir as Path, preview, progress callable or None, frames)``."""
+    from . import animation
     from .scene import Scene
 
     source = None
@@ -170,87 +316,4 @@ def animate(scene, outdir, *, method: str | None = None, combine: str | None = N
     if isinstance(slice_axis, bool) or not isinstance(slice_axis, Integral) or not 0 <= slice_axis <= 2:
         raise ValueError(f"slice_axis must be 0, 1 or 2, got {slice_axis!r}")
     chosen = _frame_list(frames, animation.frame_count(scene))
-    stem = _stem(scene, source)
-    prop = Propagator(scene, method, combine, samples=samples, device=device, memory_cap_bytes=memory_cap_bytes)
-    if preview == "gif":
-        from .io.preview import write_gif  # checked now, not after the last frame
-    if write_exr:
-        from .io.exr import write_exr as _write_exr
-    if preview == "png":
-        from .io.preview import write_png
-
-    camera = None
-    if scene.ndim == 3 and view == "camera" and preview is not None:
-        from .render import Camera
-
-        camera = Camera.from_scene(scene)
-    created = not outdir.exists()
-    written: list[Path] = []
-    records: list[dict] = []
-    images = []
-    full_work = None
-    try:
-        outdir.mkdir(parents=True, exist_ok=True)
-        for frame in chosen:
-            start = time.perf_counter()
-            if scene.objects:
-                for index, offset in enumerate(animation.object_offsets(scene, frame)):
-                    prop.move_object(index, offset)
-            result = prop.run()
-            stats = result.stats
-            if stats["full"]:
-                full_work = stats["work"]
-            exr_path = None
-            if write_exr:
-                exr_path = outdir / f"{stem}_{frame:04d}.exr"
-                written.append(exr_path)
-                _write_exr(exr_path, result)
-            if preview is not None:
-                view = None
-                if camera is not None:
-                    from .render import render_view
-
-                    view = render_view(scene.replace(absorption=prop.absorption), result, camera, device=device)
-                image = _preview_image(result.shading, slice_axis, exposure, view)
-                if preview == "png":
-                    png = outdir / f"{stem}_{frame:04d}.png"
-                    written.append(png)
-                    write_png(png, image)
-                else:
-                    images.append(image)
-            record = {
-                "frame": frame,
-                "full": bool(stats["full"]),
-                "reason": stats.get("reason"),
-                "work": int(stats["work"]),
-                "work_ratio": None if not full_work else stats["work"] / full_work,
-                "steps": int(stats.get("steps", stats["work"])),
-                "rays": int(stats.get("rays", 0)),
-                "cells": int(stats.get("cells", 0)),
-                "changed_cells": int(stats.get("changed_cells", 0)),
-                "memory_bytes": int(stats.get("memory_bytes", 0)),
-                "seconds": float(stats["seconds"]),
-                "seconds_total": time.perf_counter() - start,
-                "exr": None if exr_path is None else str(exr_path),
-            }
-            records.append(record)
-            if progress is not None:
-                progress(format_frame(record))
-            del result
-        if preview == "gif":
-            gif = outdir / f"{stem}.gif"
-            written.append(gif)
-            write_gif(gif, images, fps=fps)
-    except BaseException:
-        for path in written:
-            try:
-                path.unlink()
-            except OSError:
-                pass
-        if created:
-            try:
-                outdir.rmdir()
-            except OSError:
-                pass
-        raise
-    return records
+    return scene, source, outdir, preview, progress, chosen

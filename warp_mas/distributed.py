@@ -310,3 +310,180 @@ def _reduce(client, futures, batches, per_light: bool, n_lights: int, progress, 
             ready = []
     (last,) = ready
     return last.result(), None
+
+
+# -- animation ----------------------------------------------------------------------------------
+
+#: The most frame data (shadings, per-light shadings, preview images) one animation task sends
+#: back at once; a chunk of frames is sent out as pieces that fit.
+PIECE_BYTES = 256 << 20
+
+#: The incremental propagators of the chunks a worker is running: ``(run, chunk) -> dict``
+#: with ``prop``, ``next`` (the position in the frame list the next piece must start at) and
+#: ``full_work``. Only a cache: a piece that finds no propagator for its position (its worker
+#: died, or the scheduler moved it) starts a new one with a full propagation of its first frame,
+#: which gives the same frames.
+_PROPAGATORS: dict = {}
+
+
+def frame_chunks(n_frames: int, n_workers: int, chunk_frames: int | None = None) -> list[tuple[int, int]]:
+    """Contiguous ``(lo, hi)`` ranges of positions in the frame list: ``chunk_frames`` frames
+    each, or (default) one range per worker, as even as possible. Each starts with a full
+    propagation, so fewer, longer chunks do less work."""
+    if chunk_frames is None:
+        bounds = np.linspace(0, n_frames, min(n_frames, max(1, n_workers)) + 1).round().astype(int)
+        return [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+    if isinstance(chunk_frames, bool) or not isinstance(chunk_frames, int) or chunk_frames < 1:
+        raise ValueError(f"chunk_frames must be an int >= 1, got {chunk_frames!r}")
+    return [(lo, min(lo + chunk_frames, n_frames)) for lo in range(0, n_frames, chunk_frames)]
+
+
+def _frames_task(scene, run: str, chunk: int, frames: list[int], lo: int, last: bool, settings: dict) -> dict:
+    """Frames ``frames`` (positions ``lo, lo + 1, ...`` of chunk ``chunk``): their records,
+    shadings (and per-light shadings when EXR files are written) and preview images."""
+    _worker_setup()
+    from distributed import get_worker
+
+    from .animate import frame_record, frame_step, preview_camera
+    from .incremental import Propagator
+
+    for key in [k for k in _PROPAGATORS if k[0] != run]:
+        del _PROPAGATORS[key]  # an earlier run's
+    entry = _PROPAGATORS.pop((run, chunk), None)
+    if entry is None or entry["next"] != lo:
+        prop = Propagator(scene, settings["method"], settings["combine"], samples=settings["samples"],
+                          device=settings["device"], memory_cap_bytes=settings["memory_cap_bytes"])
+        entry = {"prop": prop, "full_work": None}
+    camera = preview_camera(scene, settings["preview"], settings["view"])
+    out = []
+    for frame in frames:
+        start = time.perf_counter()
+        result, image = frame_step(entry["prop"], scene, frame, camera=camera, preview=settings["preview"],
+                                   slice_axis=settings["slice_axis"], exposure=settings["exposure"],
+                                   device=settings["device"])
+        if result.stats["full"]:
+            entry["full_work"] = result.stats["work"]
+        out.append({"record": frame_record(frame, result.stats, entry["full_work"], start, None),
+                    "shading": np.array(result.shading),  # copies: the propagator reuses its buffers
+                    "per_light": np.array(result.per_light) if settings["write_exr"] else None,
+                    "image": image})
+    if not last:
+        entry["next"] = lo + len(frames)
+        _PROPAGATORS[(run, chunk)] = entry
+    return {"frames": out, "worker": get_worker().address}
+
+
+def animate_on(client, scene, outdir, *, method=None, combine=None, samples=None, device=None, frames=None,
+               write_exr: bool = True, preview="gif", progress=None, memory_cap_bytes=None, exposure: float = 0.0,
+               fps: float = 12.0, slice_axis: int = 0, view: str = "camera", chunk_frames: int | None = None,
+               piece_bytes: int | None = None) -> list[dict]:
+    """``wm.animate`` with the frames spread over the workers of a Dask cluster.
+
+    The frame list is cut into contiguous chunks (``chunk_frames`` frames each; default one
+    chunk per worker). Each chunk is one incremental ``Propagator`` on a worker, starting with
+    a full propagation of its first frame; its frames come back in pieces of at most
+    ``piece_bytes`` (default ``PIECE_BYTES``), each piece asked of the worker that holds the
+    chunk's propagator. The frames equal those of a local run (an incremental frame equals
+    its full propagation).
+
+    **Who writes:** this process, the client, writes every file (EXR, PNG, GIF) as the pieces
+    arrive, through the same atomic writers as a local run; the workers write nothing, so no
+    shared filesystem is needed. If the run fails or is interrupted, the files it wrote are
+    removed again (and ``outdir``, if it created it), as locally. What the client receives is
+    bounded by ``piece_bytes`` per chunk in flight.
+
+    Other parameters as for :func:`warp_mas.animate`; returns its records, in frame-list order.
+    """
+    from .animate import _stem, check_arguments, format_frame, rollback, write_frame
+    from .incremental import _check_cap
+    from .propagate import resolve_settings
+    from .result import Result
+
+    check_client(client)
+    scene, source, outdir, preview, progress, chosen = check_arguments(
+        scene, outdir, frames=frames, write_exr=write_exr, preview=preview, progress=progress, view=view,
+        slice_axis=slice_axis)
+    method, combine, samples = resolve_settings(scene, method, combine, samples)
+    _check_cap(memory_cap_bytes)
+    stem = _stem(scene, source)
+    if preview == "gif":
+        from .io.preview import write_gif
+    n_workers = _n_workers(client)
+    chunks = frame_chunks(len(chosen), n_workers, chunk_frames)
+    n_cells = int(np.prod(scene.shape))
+    frame_bytes = n_cells * 12 * (1 + (len(scene.lights) if write_exr else 0)) + (3 << 18 if preview else 0)
+    piece_bytes = PIECE_BYTES if piece_bytes is None else piece_bytes
+    if isinstance(piece_bytes, bool) or not isinstance(piece_bytes, int) or piece_bytes < 1:
+        raise ValueError(f"piece_bytes must be an int >= 1, got {piece_bytes!r}")
+    per_piece = max(1, piece_bytes // frame_bytes)
+    settings = {"method": method, "combine": combine, "samples": samples, "device": device,
+                "memory_cap_bytes": memory_cap_bytes, "preview": preview, "view": view, "slice_axis": slice_axis,
+                "exposure": exposure, "write_exr": write_exr}
+    run = uuid.uuid4().hex[:8]
+
+    created = not outdir.exists()
+    written: list[Path] = []
+    records: list = [None] * len(chosen)
+    images: list = [None] * len(chosen)
+    futures = []
+    reported = 0
+    scene_future = None
+    try:
+        from distributed import as_completed
+
+        outdir.mkdir(parents=True, exist_ok=True)
+        scene_future = client.scatter(scene, broadcast=True, hash=False)
+
+        def piece(chunk: int, lo: int, worker=None):
+            hi = min(lo + per_piece, chunks[chunk][1])
+            future = client.submit(_frames_task, scene_future, run, chunk, chosen[lo:hi], lo, hi == chunks[chunk][1],
+                                   settings, key=f"warp-mas-frames-{chunk}-{lo}-{run}", pure=False,
+                                   **({} if worker is None else {"workers": [worker], "allow_other_workers": True}))
+            futures.append(future)
+            return future, (chunk, lo, hi)
+
+        where = {}
+        first = []
+        for c, (lo, _) in enumerate(chunks):
+            future, span = piece(c, lo)
+            where[future.key] = span
+            first.append(future)
+        pending = as_completed(first, with_results=True)
+        for future, out in pending:
+            chunk, lo, hi = where.pop(future.key)
+            futures.remove(future)
+            if hi < chunks[chunk][1]:  # the chunk's next piece, from the worker holding its propagator
+                nxt, span = piece(chunk, hi, out["worker"])
+                where[nxt.key] = span
+                pending.add(nxt)
+            for pos, item in zip(range(lo, hi), out["frames"]):
+                start = time.perf_counter()
+                record = item["record"]
+                result = Result(shading=item["shading"], per_light=item["per_light"], blackboard=None, method=method,
+                                combine=combine, lights=list(scene.lights), voxel_size=scene.voxel_size,
+                                origin=tuple(scene.origin), name=scene.name, samples=samples)
+                exr = write_frame(outdir, stem, record["frame"], result, item["image"], write_exr=write_exr,
+                                  preview=preview, written=written)
+                record["exr"] = None if exr is None else str(exr)
+                record["seconds_total"] += time.perf_counter() - start
+                records[pos] = record
+                if preview == "gif":
+                    images[pos] = item["image"]
+            del out
+            while reported < len(records) and records[reported] is not None:  # in frame-list order
+                if progress is not None:
+                    progress(format_frame(records[reported]))
+                reported += 1
+        if preview == "gif":
+            gif = outdir / f"{stem}.gif"
+            written.append(gif)
+            write_gif(gif, images, fps=fps)
+    except BaseException:
+        unfinished = [f for f in futures if not f.done()]
+        if unfinished:
+            client.cancel(unfinished)
+        rollback(written, outdir, created)
+        raise
+    finally:
+        del futures, scene_future
+    return records
