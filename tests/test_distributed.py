@@ -147,10 +147,10 @@ def _worker_pids(client) -> dict:
     return client.run(os.getpid)
 
 
-def _keys_run_twice(client) -> set:
+def _keys_run_twice(client, prefix="warp-mas-") -> set:
     """Keys of ours the scheduler sent to a worker more than once (its transition log)."""
     def sent(dask_scheduler):
-        return [str(t[0]) for t in dask_scheduler.transition_log if t[2] == "processing" and "warp-mas" in str(t[0])]
+        return [str(t[0]) for t in dask_scheduler.transition_log if t[2] == "processing" and str(t[0]).startswith(prefix)]
 
     keys = client.run_on_scheduler(sent)
     return {k for k in keys if keys.count(k) > 1}
@@ -175,7 +175,7 @@ def test_a_worker_killed_mid_run_loses_and_double_counts_nothing(client):
     remote = wmd.propagate_on(client, scene, method="exact", samples=2, device=DEVICE, per_light=False,
                               batch_lights=1, progress=kill_a_busy_worker)
     assert killed
-    assert _keys_run_twice(client), "the kill should have cost work that was done again"
+    assert _keys_run_twice(client, "warp-mas-lights-"), "the kill should have cost work that was done again"
     np.testing.assert_array_equal(remote.shading, local.shading)
     assert remote.stats["work"] == local.stats["work"]
     client.wait_for_workers(2, timeout=60)
@@ -183,3 +183,195 @@ def test_a_worker_killed_mid_run_loses_and_double_counts_nothing(client):
     while killed[0] in _worker_pids(client).values() and time.monotonic() < deadline:
         time.sleep(0.2)
     assert killed[0] not in _worker_pids(client).values()
+
+
+# -- animation ------------------------------------------------------------------------------------
+
+ANIMATED = """
+name = "sliding"
+[grid]
+shape = [30, 36]
+[materials]
+glass = [0.3, 0.1, 0.05]
+[[objects]]
+shape = "box"
+min = [26, 0]
+max = [30, 36]
+[[objects]]
+shape = "disk"
+center = [16.5, 6.0]
+radius = 4.5
+material = "glass"
+[[objects]]
+shape = "box"
+min = [8, 26]
+max = [12, 30]
+[[lights]]
+position = [2.5, 18.5]
+[[lights]]
+position = [3.5, 7.0]
+color = [1.0, 0.5, 0.2]
+falloff = "inverse"
+[render]
+frames = 8
+[[animation]]
+object = 1
+keyframes = [{ frame = 0, offset = [0, 0] }, { frame = 7, offset = [-3, 24] }]
+[[animation]]
+object = 2
+keyframes = [{ frame = 2, offset = [0, 0] }, { frame = 6, offset = [5, -8] }]
+"""
+
+
+def _files(folder) -> dict:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+@pytest.mark.parametrize("method", ["bresenham", "exact"])
+def test_frames_on_the_cluster_equal_a_local_run(client, tmp_path, method):
+    """Chunks of frames, each incremental from its own full first frame, sent back one frame
+    per piece: the same EXR files (shading and per-light layers) and the same GIF, byte for byte."""
+    from warp_mas.io.exr import read_exr
+    from warp_mas.scenefile import loads_scene
+
+    scene = loads_scene(ANIMATED)
+    local = wm.animate(scene, tmp_path / "local", method=method, device=DEVICE)
+    lines = []
+    remote = wmd.animate_on(client, scene, tmp_path / "remote", method=method, device=DEVICE, chunk_frames=3,
+                            piece_bytes=1, progress=lines.append)
+    assert [r["frame"] for r in remote] == list(range(8))
+    assert [r["full"] for r in remote] == [k % 3 == 0 for k in range(8)]  # one full run per chunk, no more
+    assert [l.split(":")[0] for l in lines] == [f"frame {k:4d}" for k in range(8)]  # in frame order
+    for a, b in zip(local, remote):
+        assert b["exr"] == str(tmp_path / "remote" / f"sliding_{b['frame']:04d}.exr")
+        x, y = read_exr(a["exr"]), read_exr(b["exr"])
+        np.testing.assert_array_equal(x.shading, y.shading)
+        np.testing.assert_array_equal(x.per_light, y.per_light)
+    assert _files(tmp_path / "local").keys() == _files(tmp_path / "remote").keys()
+    assert _files(tmp_path / "local")["sliding.gif"] == _files(tmp_path / "remote")["sliding.gif"]
+
+
+def test_a_failed_distributed_animation_leaves_nothing(client, tmp_path, monkeypatch):
+    """The client writes the files; when a write fails part way, it removes what it wrote."""
+    import warp_mas.io.exr as exr
+    from warp_mas.scenefile import loads_scene
+
+    scene = loads_scene(ANIMATED)
+    (tmp_path / "keep.txt").write_text("earlier file")
+    real, calls = exr.write_exr, []
+
+    def failing(path, result, **kwargs):
+        calls.append(path)
+        if len(calls) == 4:
+            raise OSError("disk full")
+        return real(path, result, **kwargs)
+
+    monkeypatch.setattr(exr, "write_exr", failing)
+    with pytest.raises(OSError, match="disk full"):
+        wm.animate(scene, tmp_path, method="bresenham", device=DEVICE, client=client)
+    assert len(calls) == 4
+    assert _files(tmp_path) == {"keep.txt": b"earlier file"}
+    with pytest.raises(OSError, match="disk full"):
+        calls.clear()
+        wm.animate(scene, tmp_path / "new", device=DEVICE, client=client)
+    assert not (tmp_path / "new").exists()
+
+
+def test_a_worker_killed_mid_animation_changes_no_frame(client, tmp_path):
+    from warp_mas.io.exr import read_exr
+    from warp_mas.scenefile import loads_scene
+
+    scene = loads_scene(ANIMATED)
+    local = wm.animate(scene, tmp_path / "local", method="exact", device=DEVICE, preview=None)
+    pids = _worker_pids(client)
+    killed = []
+
+    def kill_after_the_first_frame(line):
+        if not killed:
+            busy = [addr for addr, keys in client.processing().items() if keys]
+            victim = busy[0] if busy else next(iter(pids))
+            os.kill(pids[victim], signal.SIGKILL)
+            killed.append(pids[victim])
+
+    remote = wmd.animate_on(client, scene, tmp_path / "remote", method="exact", device=DEVICE, preview=None,
+                            chunk_frames=4, piece_bytes=1, progress=kill_after_the_first_frame)
+    assert killed
+    assert _keys_run_twice(client, "warp-mas-frames-")
+    assert [r["frame"] for r in remote] == list(range(8))
+    for a, b in zip(local, remote):
+        np.testing.assert_array_equal(read_exr(a["exr"]).shading, read_exr(b["exr"]).shading)
+    assert sorted(_files(tmp_path / "remote")) == [f"sliding_{k:04d}.exr" for k in range(8)]
+    client.wait_for_workers(2, timeout=60)
+
+
+def test_a_piece_without_its_propagator_starts_with_a_full_frame():
+    """What a piece does on a worker that does not hold its chunk's propagator (the one that
+    did died, or the scheduler moved the piece): a full propagation of its first frame, then
+    incremental frames -- the frames of an unbroken run. Run here, in this process."""
+    from warp_mas.scenefile import loads_scene
+
+    scene = loads_scene(ANIMATED)
+    settings = {"method": "exact", "combine": "mean", "samples": 1, "device": DEVICE, "memory_cap_bytes": None,
+                "preview": None, "view": "camera", "slice_axis": 0, "exposure": 0.0, "write_exr": True}
+    whole = wmd._frames_task(scene, "run-a", 0, list(range(6)), 0, True, settings)["frames"]
+    head = wmd._frames_task(scene, "run-b", 0, [0, 1, 2], 0, False, settings)["frames"]
+    assert ("run-b", 0) in wmd._PROPAGATORS  # kept for the chunk's next piece
+    wmd._PROPAGATORS.clear()  # what a fresh worker holds
+    moved = wmd._frames_task(scene, "run-b", 0, [3, 4, 5], 3, True, settings)["frames"]
+    assert [f["record"]["full"] for f in whole] == [True] + [False] * 5
+    assert [f["record"]["full"] for f in head + moved] == [True, False, False, True, False, False]
+    for a, b in zip(whole, head + moved):
+        np.testing.assert_array_equal(a["shading"], b["shading"])
+        np.testing.assert_array_equal(a["per_light"], b["per_light"])
+    assert not wmd._PROPAGATORS  # the last piece of a chunk lets its propagator go
+
+
+def test_frame_chunks_are_contiguous_and_cover_every_frame():
+    for n, workers, size in [(8, 2, None), (1000, 64, None), (3, 8, None), (10, 2, 3)]:
+        chunks = wmd.frame_chunks(n, workers, size)
+        assert chunks[0][0] == 0 and chunks[-1][1] == n
+        assert all(a[1] == b[0] for a, b in zip(chunks, chunks[1:])) and all(hi > lo for lo, hi in chunks)
+    assert len(wmd.frame_chunks(1000, 64)) == 64
+    assert wmd.frame_chunks(10, 2, 3) == [(0, 3), (3, 6), (6, 9), (9, 10)]
+    with pytest.raises(ValueError, match="chunk_frames"):
+        wmd.frame_chunks(10, 2, 0)
+
+
+# -- command line ---------------------------------------------------------------------------------
+
+
+def test_cli_render_and_animate_on_a_scheduler(client, tmp_path, capsys):
+    from pathlib import Path
+
+    from warp_mas.cli import main
+    from warp_mas.io.exr import read_exr
+
+    scenes = Path(__file__).resolve().parent.parent / "scenes"
+    address = client.scheduler.address
+    scene = scenes / "paper_fig14_bulbs.toml"
+    assert main(["render", str(scene), "-o", str(tmp_path / "local"), "--device", DEVICE]) == 0
+    assert main(["render", str(scene), "-o", str(tmp_path / "remote"), "--device", DEVICE,
+                 "--scheduler", address]) == 0
+    out = capsys.readouterr().out
+    assert f"connected to the Dask scheduler at {address} (2 worker(s))" in out and "Dask worker(s)" in out
+    a, b = read_exr(tmp_path / "local" / "paper_fig14_bulbs.exr"), read_exr(tmp_path / "remote" / "paper_fig14_bulbs.exr")
+    np.testing.assert_array_equal(a.shading, b.shading)
+    np.testing.assert_array_equal(a.per_light, b.per_light)
+    anim = scenes / "anim_sliding_glass.toml"
+    assert main(["animate", str(anim), "-o", str(tmp_path / "anim"), "--device", DEVICE, "--frames", "3",
+                 "--scheduler", address]) == 0
+    assert sorted(p.name for p in (tmp_path / "anim").iterdir()) == [
+        "anim_sliding_glass.gif", *[f"anim_sliding_glass_{k:04d}.exr" for k in range(3)]]
+
+
+def test_cli_unreachable_scheduler_is_one_line_and_no_files(tmp_path, capsys):
+    from pathlib import Path
+
+    from warp_mas.cli import main
+
+    scene = Path(__file__).resolve().parent.parent / "scenes" / "paper_fig14_bulbs.toml"
+    assert main(["render", str(scene), "-o", str(tmp_path / "out"), "--scheduler", "tcp://127.0.0.1:9",
+                 "--connect-timeout", "0.5"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("warp-mas: error: --scheduler 'tcp://127.0.0.1:9': cannot reach") and err.count("\n") == 1
+    assert not (tmp_path / "out").exists()

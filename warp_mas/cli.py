@@ -5,6 +5,10 @@
     warp-mas animate SCENE.toml -o OUTDIR   # one EXR per frame, a preview GIF, incremental
     warp-mas view    SCENE.toml -o OUTDIR   # a camera view of a 3D scene: <stem>_view.png/.exr
 
+``render`` and ``animate`` take ``--scheduler ADDRESS`` (a Dask scheduler, e.g.
+``tcp://head:8786``): the lights, or the frames, are then propagated on the cluster's workers
+and this process writes the files (``warp_mas.distributed``; needs ``warp-mas[distributed]``).
+
 Errors are one line on stderr and exit status 2; nothing is left behind. Warp, OpenEXR and
 Pillow are imported only once the arguments are known to be good.
 """
@@ -79,6 +83,23 @@ def _load(args):
     return load_scene(args.scene)
 
 
+def _client(args):
+    """A ``dask.distributed.Client`` for ``--scheduler``, or None without it."""
+    if getattr(args, "scheduler", None) is None:
+        return None
+    try:
+        from distributed import Client
+    except ImportError:
+        raise CommandError("--scheduler needs dask.distributed: pip install 'warp-mas[distributed]'") from None
+    try:
+        client = Client(args.scheduler, timeout=args.connect_timeout)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise CommandError(f"--scheduler {args.scheduler!r}: cannot reach a Dask scheduler there ({exc})") from None
+    workers = len(client.scheduler_info().get("workers", {}))
+    _say(f"connected to the Dask scheduler at {args.scheduler} ({workers} worker(s))")
+    return client
+
+
 def _settings(args, scene):
     from .propagate import resolve_settings
 
@@ -114,11 +135,19 @@ def cmd_render(args) -> None:
     from .io.preview import write_png
     from .propagate import propagate
 
+    client = _client(args)
     start = time.perf_counter()
-    result = propagate(scene, method, combine, samples=samples, device=args.device,
-                       progress=Progress(f"propagating toward {n_rays}"))
+    try:
+        result = propagate(scene, method, combine, samples=samples, device=args.device,
+                           progress=Progress(f"propagating toward {n_rays}"), client=client)
+    finally:
+        if client is not None:
+            client.close()
     seconds = time.perf_counter() - start
-    _say(f"propagated {result.stats['work']:,} ray steps in {seconds:.3f} s on {result.stats['device']}")
+    where = result.stats["device"]
+    if "workers" in result.stats:
+        where = f"{result.stats['workers']} Dask worker(s) ({where}, {result.stats['tasks']} task(s))"
+    _say(f"propagated {result.stats['work']:,} ray steps in {seconds:.3f} s on {where}")
     try:
         outputs.outdir.mkdir(parents=True, exist_ok=True)
         exr = write_exr(outputs.path(f"{stem}.exr"), result)
@@ -174,9 +203,14 @@ def cmd_animate(args) -> None:
     outdir = _check_outdir(args.outdir)
     from .animate import animate
 
+    client = _client(args)
     start = time.perf_counter()
-    rows = animate(scene, outdir, method=method, combine=combine, samples=samples, device=args.device,
-                   frames=args.frames, progress=_say, exposure=args.exposure)
+    try:
+        rows = animate(scene, outdir, method=method, combine=combine, samples=samples, device=args.device,
+                       frames=args.frames, progress=_say, exposure=args.exposure, client=client)
+    finally:
+        if client is not None:
+            client.close()
     _say(f"wrote {len(rows)} frame(s) to {outdir} in {time.perf_counter() - start:.3f} s")
 
 
@@ -228,8 +262,14 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--device", default=None, help="Warp device, e.g. cpu or cuda:0 (default: Warp's default)")
         p.add_argument("--exposure", type=float, default=0.0, help="preview exposure in stops")
 
+    def scheduler(p):
+        p.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                       help="a Dask scheduler (tcp://host:8786): propagate on its workers, write the files here")
+        p.add_argument("--connect-timeout", type=float, default=10.0, help="seconds to wait for --scheduler")
+
     p = sub.add_parser("render", help="propagate a scene; write EXR and a PNG preview")
     common(p)
+    scheduler(p)
     p.set_defaults(func=cmd_render)
     p = sub.add_parser("compare", help="shadow mapping, shadow volumes and ray casting side by side (2D)")
     common(p)
@@ -238,6 +278,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("animate", help="render the scene's keyframed animation incrementally")
     common(p)
     p.add_argument("--frames", type=int, default=None, help="number of frames (default: the scene's)")
+    scheduler(p)
     p.set_defaults(func=cmd_animate)
     p = sub.add_parser("view", help="render a 3D scene from its [camera]")
     common(p)

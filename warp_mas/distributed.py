@@ -370,7 +370,11 @@ def _frames_task(scene, run: str, chunk: int, frames: list[int], lo: int, last: 
     if not last:
         entry["next"] = lo + len(frames)
         _PROPAGATORS[(run, chunk)] = entry
-    return {"frames": out, "worker": get_worker().address}
+    try:
+        worker = get_worker().address
+    except ValueError:  # not on a worker (called directly)
+        worker = None
+    return {"frames": out, "worker": worker}
 
 
 def animate_on(client, scene, outdir, *, method=None, combine=None, samples=None, device=None, frames=None,
