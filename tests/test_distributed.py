@@ -375,3 +375,21 @@ def test_cli_unreachable_scheduler_is_one_line_and_no_files(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("warp-mas: error: --scheduler 'tcp://127.0.0.1:9': cannot reach") and err.count("\n") == 1
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.filterwarnings("ignore:Port .* is already in use")
+def test_the_readme_cluster_example_runs_as_written(tmp_path, monkeypatch):
+    """The README's Dask block, as a script would run it (its own LocalCluster)."""
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    blocks = re.findall(r"```python\n(.*?)```", (root / "README.md").read_text(), flags=re.S)
+    (code,) = [b for b in blocks if "LocalCluster" in b]
+    (tmp_path / "scenes").symlink_to(root / "scenes")
+    monkeypatch.chdir(tmp_path)
+    namespace = {"__name__": "__main__"}
+    exec(compile(code, "README.md Dask block", "exec"), namespace)
+    assert namespace["result"].per_light is None and len(namespace["records"]) == 4
+    assert sorted(p.name for p in (tmp_path / "out" / "anim").iterdir()) == [
+        "anim_sliding_glass.gif", *[f"anim_sliding_glass_{k:04d}.exr" for k in range(4)]]
