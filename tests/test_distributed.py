@@ -134,13 +134,18 @@ def test_bad_arguments_are_refused_before_any_work(client):
 
 
 def test_light_batches_cover_every_light_once():
-    for n, workers, cells in [(16, 2, 1000), (1000, 64, 512**3), (5, 8, 10), (7, 1, 1)]:
-        batches = wmd.light_batches(n, workers, cells)
+    for n, workers, cells, per_light in [(16, 2, 1000, False), (1000, 64, 512**3, True), (5, 8, 10, False),
+                                         (7, 1, 1, True), (1000, 64, 512**3, False)]:
+        batches = wmd.light_batches(n, workers, cells, per_light=per_light)
         lights = [l for lo, hi in batches for l in range(lo, hi)]
         assert lights == list(range(n))
-        assert max(hi - lo for lo, hi in batches) * cells * 44 <= max(wmd.TASK_BYTES, cells * 44)
+        if per_light:
+            assert max(hi - lo for lo, hi in batches) * cells * 44 <= max(wmd.TASK_BYTES, cells * 44)
     assert len(wmd.light_batches(16, 2, 1000)) == 2 * wmd.BATCHES_PER_WORKER
-    assert wmd.light_batches(1000, 64, 512**3) == [(l, l + 1) for l in range(1000)]  # 5.9 GB per light
+    # every light's blackboard and shading at 512^3 take 5.9 GB: one light per task ...
+    assert wmd.light_batches(1000, 64, 512**3, per_light=True) == [(l, l + 1) for l in range(1000)]
+    # ... but a combined-only task sub-batches its lights itself: two tasks per worker
+    assert len(wmd.light_batches(1000, 64, 512**3, per_light=False)) == 125
 
 
 def _worker_pids(client) -> dict:

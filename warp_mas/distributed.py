@@ -67,16 +67,20 @@ def _n_workers(client) -> int:
     return len(workers)
 
 
-def light_batches(n_lights: int, n_workers: int, n_cells: int, batch_lights: int | None = None,
-                  task_bytes: int = TASK_BYTES) -> list[tuple[int, int]]:
+def light_batches(n_lights: int, n_workers: int, n_cells: int, batch_lights: int | None = None, *,
+                  per_light: bool = False, task_bytes: int = TASK_BYTES) -> list[tuple[int, int]]:
     """Contiguous ``(lo, hi)`` ranges of lights, one per task.
 
     ``batch_lights`` lights per task if given; else about ``BATCHES_PER_WORKER`` tasks per
-    worker, and never more lights than a task's blackboard and per-light shadings (44 bytes
-    per light and cell) fit in ``task_bytes``."""
+    worker (each task's result is one fixed-point sum, 24 bytes per cell, whatever its number
+    of lights: fewer tasks move less data through the reduction). With ``per_light`` a task
+    holds its lights' blackboards and shadings at once (44 bytes per light and cell), so the
+    default batch is also kept to what fits ``task_bytes``; without it a task propagates its
+    lights in sub-batches that fit ``task_bytes`` (``warp_mas.propagate.propagate_combined``)."""
     if batch_lights is None:
         batch_lights = math.ceil(n_lights / (BATCHES_PER_WORKER * max(1, n_workers)))
-        batch_lights = min(batch_lights, max(1, task_bytes // max(1, n_cells * 44)))
+        if per_light:
+            batch_lights = min(batch_lights, max(1, task_bytes // max(1, n_cells * 44)))
     if isinstance(batch_lights, bool) or not isinstance(batch_lights, int) or batch_lights < 1:
         raise ValueError(f"batch_lights must be an int >= 1, got {batch_lights!r}")
     return [(lo, min(lo + batch_lights, n_lights)) for lo in range(0, n_lights, batch_lights)]
@@ -190,7 +194,8 @@ def propagate_on(client, scene, method=None, combine=None, *, samples=None, devi
     device : str, optional
         The Warp device every worker uses; default: each worker's own default device.
     batch_lights : int, optional
-        Lights per task (default: about two tasks per worker, each fitting ``TASK_BYTES``).
+        Lights per task (default: about two tasks per worker; with ``per_light`` no more than
+        fit ``TASK_BYTES``; see :func:`light_batches`).
     max_gather_bytes : int, optional
         With ``per_light=True`` every light's shading comes back to this process; the run is
         refused before it starts if that needs more memory than this (default: half of the
@@ -223,7 +228,7 @@ def propagate_on(client, scene, method=None, combine=None, *, samples=None, devi
                          f"{n_cells:,} cells), above max_gather_bytes={cap:,} ({cap / 2**30:.2f} GiB); use "
                          "per_light=False (only the combined shading comes back) or raise max_gather_bytes")
     n_workers = _n_workers(client)
-    batches = light_batches(n_lights, n_workers, n_cells, batch_lights)
+    batches = light_batches(n_lights, n_workers, n_cells, batch_lights, per_light=per_light)
     start = time.perf_counter()
     scene_future = client.scatter(scene, broadcast=True, hash=False)
     scatter_seconds = time.perf_counter() - start
