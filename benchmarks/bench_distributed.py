@@ -20,6 +20,7 @@ worker's cached scene). ``scatter`` rows time the broadcast of a 128^3 scene (ab
 Usage::
 
     python benchmarks/bench_distributed.py [--quick]
+    python benchmarks/bench_distributed.py --plan    # the measured inputs of docs/distributed.md
 """
 
 from __future__ import annotations
@@ -119,14 +120,70 @@ def run(quick: bool = False, device: str = "cpu"):
             cluster.close()
 
 
+def plan_rows(n: int = 256):
+    """The measured inputs of ``docs/distributed.md`` at ``n^3`` (not part of the benchmark
+    group: about half a minute): the client's EXR write of one frame, the scatter of the scene
+    to two workers, the transfer and the addition of one task's fixed-point sum, the worker's
+    upload of the scene (``DeviceScene``: extinction and bricks)."""
+    import tempfile
+    from pathlib import Path
+
+    from warp_mas.device_scene import DeviceScene
+    from warp_mas.distributed import _merge
+    from warp_mas.io.exr import write_exr
+    from warp_mas.result import Result
+
+    rng = np.random.default_rng(0)
+    grid = (n, n, n)
+    cells = n ** 3
+    z, y, x = np.meshgrid(*[np.arange(n, dtype=np.float32) + 0.5] * 3, indexing="ij", sparse=True)
+    r2 = (z - n + 0.5) ** 2 + (y - n / 2) ** 2 + (x - n / 2) ** 2
+    shading = np.repeat((1.0 / (1.0 + r2))[..., None], 3, axis=-1).astype(np.float32)  # smooth, as a shading is
+    lights = [wm.PointLight((n - 0.5, n / 2, n / 2))]
+    result = Result(shading=shading, per_light=shading[None], blackboard=None, method="exact", combine="mean",
+                    lights=lights, name="plan")
+    with tempfile.TemporaryDirectory() as folder:
+        for layers in (False, True):
+            seconds, _ = best_of(lambda: write_exr(Path(folder) / "frame.exr", result, per_light=layers), 2)
+            nbytes = shading.nbytes * (2 if layers else 1)
+            yield dict(case="plan", impl=f"exr_write_{n}^3" + ("_with_1_light_layer" if layers else ""),
+                       bytes=nbytes, seconds=seconds, bytes_per_s=nbytes / seconds)
+    scene = wm.Scene(np.where(rng.random(grid + (1,)) < 0.1, 0.5, 0.0).astype(np.float32).repeat(3, -1), lights,
+                     name="plan")
+    seconds, _ = best_of(lambda: (lambda d: (d.extinction, d.bricks))(DeviceScene(scene, "cpu")), 2)
+    yield dict(case="plan", impl=f"device_scene_{n}^3_exact_cpu", seconds=seconds)
+    fixed = {"fixed": rng.integers(0, 2**61, size=(cells, 3), dtype=np.int64), "per_light": None, "work": 0,
+             "devices": set(), "seconds": 0.0, "tasks": 1}
+    seconds, _ = best_of(lambda: _merge(fixed, fixed), 3)
+    yield dict(case="plan", impl=f"merge_{n}^3", bytes=fixed["fixed"].nbytes, seconds=seconds)
+    cluster, client = _cluster(2)
+    try:
+        start = time.perf_counter()
+        future = client.scatter(scene, broadcast=True, hash=False)
+        seconds = time.perf_counter() - start
+        yield dict(case="plan", impl=f"scatter_{n}^3_to_2_workers", bytes=scene.absorption.nbytes, seconds=seconds,
+                   bytes_per_s_per_worker=2 * scene.absorption.nbytes / seconds)
+        del future
+        (remote,) = client.scatter([fixed])
+        start = time.perf_counter()
+        remote.result()
+        seconds = time.perf_counter() - start
+        yield dict(case="plan", impl=f"gather_sum_{n}^3", bytes=fixed["fixed"].nbytes, seconds=seconds,
+                   bytes_per_s=fixed["fixed"].nbytes / seconds)
+    finally:
+        client.close()
+        cluster.close()
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="the same case (it already runs in about a minute)")
+    parser.add_argument("--plan", action="store_true", help="the measured inputs of docs/distributed.md instead")
     args = parser.parse_args(argv)
     from warp_mas.quiet import quiet_warp
 
     quiet_warp()
-    for row in run(args.quick):
+    for row in (plan_rows() if args.plan else run(args.quick)):
         print(json.dumps(row), flush=True)
 
 

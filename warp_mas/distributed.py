@@ -398,8 +398,8 @@ def animate_on(client, scene, outdir, *, method=None, combine=None, samples=None
     **Who writes:** this process, the client, writes every file (EXR, PNG, GIF) as the pieces
     arrive, through the same atomic writers as a local run; the workers write nothing, so no
     shared filesystem is needed. If the run fails or is interrupted, the files it wrote are
-    removed again (and ``outdir``, if it created it), as locally. What the client receives is
-    bounded by ``piece_bytes`` per chunk in flight.
+    removed again (and ``outdir``, if it created it), as locally. The client fetches one
+    piece at a time, as it writes it; a worker holds at most two pieces of a chunk.
 
     Other parameters as for :func:`warp_mas.animate`; returns its records, in frame-list order.
     """
@@ -457,8 +457,11 @@ def animate_on(client, scene, outdir, *, method=None, combine=None, samples=None
             future, span = piece(c, lo)
             where[future.key] = span
             first.append(future)
-        pending = as_completed(first, with_results=True)
-        for future, out in pending:
+        pending = as_completed(first)
+        for future in pending:
+            # fetched only now, one piece at a time: the others wait in their workers' memory
+            # (each chunk has at most two pieces out), not in this process's
+            out = future.result()
             chunk, lo, hi = where.pop(future.key)
             futures.remove(future)
             if hi < chunks[chunk][1]:  # the chunk's next piece, from the worker holding its propagator
