@@ -398,3 +398,16 @@ def test_the_readme_cluster_example_runs_as_written(tmp_path, monkeypatch):
     assert namespace["result"].per_light is None and len(namespace["records"]) == 4
     assert sorted(p.name for p in (tmp_path / "out" / "anim").iterdir()) == [
         "anim_sliding_glass.gif", *[f"anim_sliding_glass_{k:04d}.exr" for k in range(4)]]
+
+
+def test_the_brightest_lights_sum_in_the_scene_s_units_on_every_worker(client):
+    """Every batch must use the scale of all the scene's lights: a batch scaled for its own few
+    lights would wrap its int64 sum around here (40 lights of 1e6 in one cell)."""
+    a = np.zeros((5, 6, 3), np.float32)
+    lights = [wm.PointLight(position=(2.5, 3.5), intensity=1e6, falloff="inverse_square") for _ in range(40)]
+    scene = wm.Scene(a, lights)
+    local = wm.propagate(scene, method="exact", combine="sum", device=DEVICE, per_light=False)
+    remote = wmd.propagate_on(client, scene, method="exact", combine="sum", device=DEVICE, per_light=False,
+                              batch_lights=2)
+    np.testing.assert_array_equal(remote.shading, local.shading)
+    np.testing.assert_allclose(local.shading[2, 3], 1.6e8, rtol=1e-7)

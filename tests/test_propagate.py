@@ -310,3 +310,18 @@ def test_one_light_shares_its_buffer_and_two_lights_do_not():
     assert two.device_per_light.ptr != two.device_shading.ptr
     summed = wm.propagate(random_scene(2, (6, 7), 1), combine="sum", device=DEVICE)
     np.testing.assert_array_equal(summed.per_light[0], summed.shading)
+
+
+@pytest.mark.parametrize("combine", ["mean", "sum"])
+def test_the_fixed_point_sum_of_the_brightest_lights_does_not_overflow(combine):
+    """40 lights of intensity 1e6 in one cell, inverse-square falloff: each gives that cell its
+    largest possible value, 4e6 (the distance is clamped at half a cell), and their sum is the
+    bound ``combine_constants`` scales to; a smaller bound would wrap the int64 sums around."""
+    a = np.zeros((5, 6, 3), np.float32)
+    lights = [wm.PointLight(position=(2.5, 3.5), intensity=1e6, color=(1.0, 0.5, 0.25), falloff="inverse_square")
+              for _ in range(40)]
+    result = wm.propagate(wm.Scene(a, lights), method="exact", combine=combine, device=DEVICE)
+    expected = np.float32(4e6) * np.array([1.0, 0.5, 0.25], np.float32) * (40 if combine == "sum" else 1)
+    np.testing.assert_allclose(result.shading[2, 3], expected, rtol=1e-7)
+    np.testing.assert_allclose(result.shading, result.per_light.astype(np.float64).sum(0)
+                               / (40 if combine == "mean" else 1), rtol=1e-7)
