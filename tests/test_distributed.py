@@ -107,6 +107,13 @@ def test_the_scene_is_scattered_once_to_every_worker(client, monkeypatch):
     assert len(scattered) == 1 and scattered[0][0] is scene and scattered[0][1]["broadcast"] is True
     assert len(submitted) >= 6
     assert not any(isinstance(arg, wm.Scene) for args in submitted for arg in args)  # a future, not a copy
+    assert set(client.run(_cached).values()) == {0}  # the workers let the scene's device arrays go
+
+
+def _cached() -> int:
+    from warp_mas import distributed
+
+    return len(distributed._CACHE) + len(distributed._PROPAGATORS)
 
 
 def test_per_light_memory_is_checked_before_anything_runs(client):
@@ -254,6 +261,7 @@ def test_frames_on_the_cluster_equal_a_local_run(client, tmp_path, method):
         np.testing.assert_array_equal(x.per_light, y.per_light)
     assert _files(tmp_path / "local").keys() == _files(tmp_path / "remote").keys()
     assert _files(tmp_path / "local")["sliding.gif"] == _files(tmp_path / "remote")["sliding.gif"]
+    assert set(client.run(_cached).values()) == {0}
 
 
 def test_a_failed_distributed_animation_leaves_nothing(client, tmp_path, monkeypatch):

@@ -114,6 +114,20 @@ def _worker_setup():
     quiet_warp()
 
 
+def _release_caches():
+    """Drop this worker's cached device scene and propagators (after a run: they hold device
+    memory, and the scene object the scheduler has let go)."""
+    _CACHE.clear()
+    _PROPAGATORS.clear()
+
+
+def _release_on_workers(client):
+    try:
+        client.run(_release_caches, on_error="ignore")
+    except Exception:  # a worker going away meanwhile must not fail a finished run
+        pass
+
+
 def _device_scene(scene, device, method: str):
     """The worker's ``DeviceScene`` of ``scene`` on ``device``, with the grids ``method`` needs
     built before any light subset is taken (subsets share them)."""
@@ -262,6 +276,7 @@ def propagate_on(client, scene, method=None, combine=None, *, samples=None, devi
         if unfinished:
             client.cancel(unfinished)
         del futures, scene_future
+        _release_on_workers(client)
     stats = {"seconds": time.perf_counter() - start, "work": out["work"], "full": True,
              "device": ", ".join(sorted(out["devices"])), "workers": n_workers, "tasks": len(batches),
              "task_seconds": out["seconds"], "scatter_seconds": scatter_seconds}
@@ -498,4 +513,5 @@ def animate_on(client, scene, outdir, *, method=None, combine=None, samples=None
         raise
     finally:
         del futures, scene_future
+        _release_on_workers(client)
     return records
