@@ -235,12 +235,15 @@ def propagate_on(client, scene, method=None, combine=None, *, samples=None, devi
         raise TypeError(f"progress must be a callable or None, got {progress!r}")
     n_lights, grid = len(scene.lights), tuple(scene.shape)
     n_cells = int(np.prod(grid))
+    if max_gather_bytes is not None and (isinstance(max_gather_bytes, bool) or not isinstance(max_gather_bytes, int)):
+        raise TypeError(f"max_gather_bytes must be an int or None, got {max_gather_bytes!r}")
     need = gather_bytes(n_lights, n_cells, per_light)
     cap = _available_bytes() // 2 if max_gather_bytes is None else max_gather_bytes
     if need > cap:
+        advice = ("use per_light=False (only the combined shading comes back) or raise max_gather_bytes"
+                  if per_light else "raise max_gather_bytes")
         raise ValueError(f"per_light={per_light} gathers {need / 2**30:.2f} GiB here ({n_lights} lights x "
-                         f"{n_cells:,} cells), above max_gather_bytes={cap:,} ({cap / 2**30:.2f} GiB); use "
-                         "per_light=False (only the combined shading comes back) or raise max_gather_bytes")
+                         f"{n_cells:,} cells), above max_gather_bytes={cap:,} ({cap / 2**30:.2f} GiB); {advice}")
     n_workers = _n_workers(client)
     batches = light_batches(n_lights, n_workers, n_cells, batch_lights, per_light=per_light)
     start = time.perf_counter()
