@@ -11,7 +11,8 @@ The 80^3 exact scene of ``common.medium_3d`` with 16 lights, ``per_light=False``
   one bit for bit (``equal_to_local``).
 
 A ``ratio`` row gives 2 workers against 1 (target >= 1.6x on a 2-core machine; other load on
-the machine lowers it). ``overhead`` rows give the cost of distribution per task:
+the machine lowers it: ``task_cpu_seconds`` well below ``task_seconds`` shows the workers
+waiting for a core). ``overhead`` rows give the cost of distribution per task:
 ``from_80^3`` is ``(1-worker time - local time) / tasks``; ``round_trip`` is the wall time per
 task of 32 one-light tasks on a 4^3 grid (scheduling, argument and result transfer, the
 worker's cached scene). ``scatter`` rows time the broadcast of a 128^3 scene (absorption:
@@ -76,8 +77,9 @@ def run(quick: bool = False, device: str = "cpu"):
         best = dict.fromkeys(impls, float("inf"))
         for _ in range(repeats):  # interleaved, so that a burst of other load hits every one alike
             for name, fn in impls.items():
-                seconds, results[name] = best_of(fn, 1)
-                best[name] = min(best[name], seconds)
+                seconds, res = best_of(fn, 1)
+                if seconds < best[name]:  # the stats reported are the best run's
+                    best[name], results[name] = seconds, res
         local = results["local"]
         yield dict(case=case, impl="local", grid=list(scene.shape), lights=LIGHTS, method="exact",
                    seconds=best["local"], steps=local.stats["work"])
@@ -86,7 +88,8 @@ def run(quick: bool = False, device: str = "cpu"):
                 continue
             yield dict(case=case, impl=name, workers=res.stats["workers"], grid=list(scene.shape), lights=LIGHTS,
                        method="exact", seconds=best[name], tasks=res.stats["tasks"],
-                       task_seconds=res.stats["task_seconds"], scatter_seconds=res.stats["scatter_seconds"],
+                       task_seconds=res.stats["task_seconds"], task_cpu_seconds=res.stats["task_cpu_seconds"],
+                       scatter_seconds=res.stats["scatter_seconds"],
                        equal_to_local=bool(np.array_equal(res.shading, local.shading)))
         one = results["dask-1-worker"]
         yield dict(case="overhead", impl="from_80^3", workers=1, tasks=one.stats["tasks"],
@@ -153,7 +156,7 @@ def plan_rows(n: int = 256):
     seconds, _ = best_of(lambda: (lambda d: (d.extinction, d.bricks))(DeviceScene(scene, "cpu")), 2)
     yield dict(case="plan", impl=f"device_scene_{n}^3_exact_cpu", seconds=seconds)
     fixed = {"fixed": rng.integers(0, 2**61, size=(cells, 3), dtype=np.int64), "per_light": None, "work": 0,
-             "devices": set(), "seconds": 0.0, "tasks": 1}
+             "devices": set(), "seconds": 0.0, "cpu_seconds": 0.0, "tasks": 1}
     seconds, _ = best_of(lambda: _merge(fixed, fixed), 3)
     yield dict(case="plan", impl=f"merge_{n}^3", bytes=fixed["fixed"].nbytes, seconds=seconds)
     cluster, client = _cluster(2)

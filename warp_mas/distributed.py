@@ -157,7 +157,7 @@ def _light_task(scene, lo: int, hi: int, method: str, combine: str, samples: int
     from .kernels.shading import vec3l
     from .propagate import cast, exact_work, propagate_combined, shade
 
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.thread_time()
     dscene = _device_scene(scene, device, method)
     sub = dscene.light_subset(lo, hi)
     if per_light:
@@ -173,14 +173,15 @@ def _light_task(scene, lo: int, hi: int, method: str, combine: str, samples: int
                                          batch_bytes=TASK_BYTES)
         lights = None
     return {"fixed": fixed.numpy().reshape(sub.n_cells, 3), "per_light": lights, "work": int(work),
-            "devices": {str(sub.device)}, "seconds": time.perf_counter() - start, "tasks": 1}
+            "devices": {str(sub.device)}, "seconds": time.perf_counter() - start,
+            "cpu_seconds": time.thread_time() - cpu, "tasks": 1}
 
 
 def _merge(a: dict, b: dict) -> dict:
     """Two batches' sums added (integers: exact, in any order)."""
     return {"fixed": a["fixed"] + b["fixed"], "per_light": None, "work": a["work"] + b["work"],
             "devices": a["devices"] | b["devices"], "seconds": a["seconds"] + b["seconds"],
-            "tasks": a["tasks"] + b["tasks"]}
+            "cpu_seconds": a["cpu_seconds"] + b["cpu_seconds"], "tasks": a["tasks"] + b["tasks"]}
 
 
 def _whole_task(scene, method, combine, samples, device, per_light):
@@ -190,7 +191,7 @@ def _whole_task(scene, method, combine, samples, device, per_light):
 
     result = propagate(scene, method, combine, samples=samples, device=device, per_light=per_light)
     return {"shading": result.shading, "per_light": result.per_light, "work": int(result.stats["work"]),
-            "devices": {result.stats["device"]}, "seconds": result.stats["seconds"], "tasks": 1}
+            "devices": {result.stats["device"]}, "seconds": result.stats["seconds"], "cpu_seconds": None, "tasks": 1}
 
 
 # -- on the client ------------------------------------------------------------------------------
@@ -221,7 +222,9 @@ def propagate_on(client, scene, method=None, combine=None, *, samples=None, devi
         As a local run: ``shading`` equal bit for bit to ``wm.propagate`` on the same kind of
         device, ``per_light`` (or None). ``blackboard`` is None: the blackboards stay on the
         workers. ``stats``: ``seconds``, ``work``, ``full``, ``device`` (the devices used),
-        ``workers``, ``tasks``, ``task_seconds`` (summed over tasks), ``scatter_seconds``.
+        ``workers``, ``tasks``, ``task_seconds`` (wall time, summed over tasks),
+        ``task_cpu_seconds`` (the tasks' own CPU time: below ``task_seconds`` when the workers'
+        threads wait for a core or a GPU; None for a one-light scene), ``scatter_seconds``.
     """
     from .propagate import combine_constants, resolve_settings
     from .kernels.shading import FALLOFF_CODES
@@ -282,7 +285,7 @@ def propagate_on(client, scene, method=None, combine=None, *, samples=None, devi
         _release_on_workers(client)
     stats = {"seconds": time.perf_counter() - start, "work": out["work"], "full": True,
              "device": ", ".join(sorted(out["devices"])), "workers": n_workers, "tasks": len(batches),
-             "task_seconds": out["seconds"], "scatter_seconds": scatter_seconds}
+             "task_seconds": out["seconds"], "task_cpu_seconds": out["cpu_seconds"], "scatter_seconds": scatter_seconds}
     return Result(shading=shading, per_light=lights, blackboard=None, method=method, combine=combine,
                   lights=list(scene.lights), voxel_size=scene.voxel_size, origin=tuple(scene.origin),
                   name=scene.name, samples=samples, stats=stats)
