@@ -1,6 +1,6 @@
 """warp-mas benchmarks: implementations side by side in one run, one JSON object per line.
 
-    python benchmarks/run.py --quick          # under about two minutes on one CPU core
+    python benchmarks/run.py --quick          # a few minutes on a 2-core CPU machine
     python benchmarks/run.py                  # every case, 256^3 included
     python benchmarks/run.py --only propagate # one group: propagate, breakdown, 3d, gradients,
                                               # incremental, render, distributed
