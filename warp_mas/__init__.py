@@ -36,6 +36,7 @@ _LAZY = {
     "Camera": ("render", "Camera"),
     "render_view": ("render", "render_view"),
     "Propagator": ("incremental", "Propagator"),
+    "animate": ("animate", "animate"),
 }
 
 __all__ = ["__version__", "EMPTY", "OPAQUE", "PointLight", "Scene", *sorted(_LAZY)]
