@@ -11,8 +11,11 @@ the blackboard from frame to frame and recomputes only what each move can affect
   the middle slice across ``slice_axis`` with ``view="slice"``), enlarged to about 512 pixels; or one
   ``<stem>_0000.png``... per frame with ``preview="png"``;
 
-and returns one record per frame: the work done and the time taken. If anything fails, the
-files it wrote (and the folder, if it created it) are removed again.
+and returns one record per frame: the work done and the time taken. Every output is reserved
+before the first frame (``warp_mas.io.outputs``), written to a temporary file and renamed into
+place only after the last frame: if anything fails or is interrupted, only those temporary
+files (and the folders it created) are removed, and files from earlier runs stay as they were.
+An output that is one of the run's inputs (the scene file, a mask or voxel file) is refused.
 """
 
 from __future__ import annotations
@@ -94,7 +97,7 @@ def format_frame(record: dict) -> str:
 def animate(scene, outdir, *, method: str | None = None, combine: str | None = None, samples: int | None = None,
             device=None, frames=None, write_exr: bool = True, preview: str | None = "gif", progress=None,
             memory_cap_bytes=None, exposure: float = 0.0, fps: float = 12.0, slice_axis: int = 0,
-            view: str = "camera") -> list[dict]:
+            view: str = "camera", inputs=()) -> list[dict]:
     """Propagate every frame of an animated scene incrementally and write the frames.
 
     Parameters
@@ -129,6 +132,10 @@ def animate(scene, outdir, *, method: str | None = None, combine: str | None = N
     view : {"camera", "slice"}, optional
         What a 3D preview shows: the scene through its ``[camera]`` (or the default framing,
         ``warp_mas.render``), or the middle slice of the shading volume.
+    inputs : iterable of path, optional
+        More files the run reads (the scene file when ``scene`` is a Scene); no output may be
+        one of them. The scene file (``scene`` given as a path) and the files of mask and voxel
+        objects are always included.
 
     Returns
     -------
@@ -152,9 +159,9 @@ def animate(scene, outdir, *, method: str | None = None, combine: str | None = N
         raise TypeError(f"scene must be a Scene or the path of a scene file, got {type(scene).__name__}")
     if isinstance(outdir, bool) or not isinstance(outdir, (str, os.PathLike)):
         raise TypeError(f"outdir must be a str or os.PathLike, got {outdir!r}")
-    outdir = Path(outdir)
-    if outdir.exists() and not outdir.is_dir():
-        raise ValueError(f"outdir {str(outdir)!r} exists and is not a folder")
+    from .io.outputs import check_folder, input_paths
+
+    outdir = check_folder(outdir, "outdir")
     if preview == "none":
         preview = None
     if preview not in PREVIEWS:
@@ -169,6 +176,14 @@ def animate(scene, outdir, *, method: str | None = None, combine: str | None = N
         raise ValueError(f"view must be 'camera' or 'slice', got {view!r}")
     if isinstance(slice_axis, bool) or not isinstance(slice_axis, Integral) or not 0 <= slice_axis <= 2:
         raise ValueError(f"slice_axis must be 0, 1 or 2, got {slice_axis!r}")
+    if isinstance(fps, bool) or not isinstance(fps, (int, float, np.integer, np.floating)) or not (0 < fps <= 100):
+        raise ValueError(f"fps must be a number in (0, 100], got {fps!r}")
+    if isinstance(inputs, (str, bytes, os.PathLike)):
+        inputs = [inputs]
+    if preview is not None:
+        from .display import tonemap
+
+        tonemap(np.zeros((1, 1, 3), np.float32), exposure=exposure)  # a bad exposure fails now, not after frame 0
     chosen = _frame_list(frames, animation.frame_count(scene))
     stem = _stem(scene, source)
     prop = Propagator(scene, method, combine, samples=samples, device=device, memory_cap_bytes=memory_cap_bytes)
@@ -184,13 +199,17 @@ def animate(scene, outdir, *, method: str | None = None, combine: str | None = N
         from .render import Camera
 
         camera = Camera.from_scene(scene)
-    created = not outdir.exists()
-    written: list[Path] = []
+    from .io.outputs import Outputs
+
+    outputs = Outputs(outdir, inputs=input_paths(scene, source) + [Path(p) for p in inputs])
     records: list[dict] = []
     images = []
     full_work = None
-    try:
-        outdir.mkdir(parents=True, exist_ok=True)
+    with outputs:
+        outputs.make_folder()
+        exr_temps = {f: outputs.path(f"{stem}_{f:04d}.exr") for f in chosen} if write_exr else {}
+        png_temps = {f: outputs.path(f"{stem}_{f:04d}.png") for f in chosen} if preview == "png" else {}
+        gif_temp = outputs.path(f"{stem}.gif") if preview == "gif" else None
         for frame in chosen:
             start = time.perf_counter()
             if scene.objects:
@@ -202,9 +221,8 @@ def animate(scene, outdir, *, method: str | None = None, combine: str | None = N
                 full_work = stats["work"]
             exr_path = None
             if write_exr:
-                exr_path = outdir / f"{stem}_{frame:04d}.exr"
-                written.append(exr_path)
-                _write_exr(exr_path, result)
+                _write_exr(exr_temps[frame], result)
+                exr_path = outputs.final(exr_temps[frame])
             if preview is not None:
                 view = None
                 if camera is not None:
@@ -213,9 +231,7 @@ def animate(scene, outdir, *, method: str | None = None, combine: str | None = N
                     view = render_view(scene.replace(absorption=prop.absorption), result, camera, device=device)
                 image = _preview_image(result.shading, slice_axis, exposure, view)
                 if preview == "png":
-                    png = outdir / f"{stem}_{frame:04d}.png"
-                    written.append(png)
-                    write_png(png, image)
+                    write_png(png_temps[frame], image)
                 else:
                     images.append(image)
             record = {
@@ -237,20 +253,6 @@ def animate(scene, outdir, *, method: str | None = None, combine: str | None = N
             if progress is not None:
                 progress(format_frame(record))
             del result
-        if preview == "gif":
-            gif = outdir / f"{stem}.gif"
-            written.append(gif)
-            write_gif(gif, images, fps=fps)
-    except BaseException:
-        for path in written:
-            try:
-                path.unlink()
-            except OSError:
-                pass
-        if created:
-            try:
-                outdir.rmdir()
-            except OSError:
-                pass
-        raise
+        if gif_temp is not None:
+            write_gif(gif_temp, images, fps=fps)
     return records

@@ -5,18 +5,28 @@
     warp-mas animate SCENE.toml -o OUTDIR   # one EXR per frame, a preview GIF, incremental
     warp-mas view    SCENE.toml -o OUTDIR   # a camera view of a 3D scene: <stem>_view.png/.exr
 
-Errors are one line on stderr and exit status 2; nothing is left behind. Warp, OpenEXR and
-Pillow are imported only once the arguments are known to be good.
+Errors are one line on stderr and exit status 2 (MemoryError included). Every output is
+reserved before any work (an output folder below a file, or an output that is one of the run's
+inputs, is refused) and written to a temporary file that is renamed into place only when all
+of them are complete: a failed or interrupted run leaves every earlier file exactly as it was
+and removes only the temporary files it created. Ctrl-C exits with status 130, SIGTERM with
+143. Warp, OpenEXR and Pillow are imported only once the arguments are known to be good.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
 EXIT_ERROR = 2
+#: Exit statuses after SIGINT (Ctrl-C) and SIGTERM: 128 + the signal number, as shells report.
+EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
 
 
 class CommandError(Exception):
@@ -43,34 +53,47 @@ class Progress:
         print(f"  {self.label}: {percent:3d}%", file=sys.stderr, flush=True)
 
 
-class Outputs:
-    """Files written by one command: removed again if the command fails part way."""
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so that every cleanup runs as for Ctrl-C."""
 
-    def __init__(self, outdir: Path):
-        self.outdir = outdir
-        self.created_dir = not outdir.exists()
-        self.paths: list[Path] = []
 
-    def path(self, name: str) -> Path:
-        path = self.outdir / name
-        self.paths.append(path)
-        return path
+def _raise_terminated(signum, frame):
+    raise Terminated()
 
-    def rollback(self):
-        for path in self.paths:
-            path.unlink(missing_ok=True)
-        if self.created_dir:
-            try:
-                self.outdir.rmdir()
-            except OSError:
-                pass
+
+def _outputs(args, scene, names: list[str]):
+    """Reserve every output of the command now (before any work): ``(Outputs, temp paths)``.
+
+    Refuses a folder below a file, an unwritable folder and an output that is one of the
+    command's inputs; a failed or interrupted command leaves earlier files as they were.
+    """
+    from .io.outputs import Outputs, input_paths
+
+    outputs = Outputs(args.outdir, inputs=input_paths(scene, args.scene), argument="-o/--outdir")
+    try:
+        return outputs, [outputs.path(name) for name in names]
+    except BaseException:
+        outputs.rollback()
+        raise
 
 
 def _check_outdir(outdir: str) -> Path:
-    path = Path(outdir)
-    if path.exists() and not path.is_dir():
-        raise CommandError(f"-o/--outdir {outdir!r} exists and is not a folder")
-    return path
+    from .io.outputs import check_folder
+
+    return check_folder(outdir, "-o/--outdir")
+
+
+def _check_device(name):
+    """The Warp device named by --device, or a one-line error listing the devices there are."""
+    if name is None:
+        return None
+    import warp as wp
+
+    try:
+        return str(wp.get_device(name))
+    except Exception:
+        available = ", ".join(str(d) for d in wp.get_devices())
+        raise CommandError(f"--device {name!r} is not available on this machine; devices: {available}") from None
 
 
 def _load(args):
@@ -105,27 +128,25 @@ def _preview(result, exposure: float):
 def cmd_render(args) -> None:
     scene = _load(args)
     method, combine, samples = _settings(args, scene)
-    outputs = Outputs(_check_outdir(args.outdir))
+    device = _check_device(args.device)
     stem = Path(args.scene).stem
-    n_rays = "every cell" if method == "exact" else "the boundary cells"
-    _say(f"{scene.name}: {'x'.join(map(str, scene.shape))} grid, {len(scene.lights)} light(s), "
-         f"method={method}, combine={combine}" + (f", samples={samples}" if method == "exact" else ""))
-    from .io.exr import write_exr
-    from .io.preview import write_png
-    from .propagate import propagate
+    outputs, (exr_temp, png_temp) = _outputs(args, scene, [f"{stem}.exr", f"{stem}.png"])
+    with outputs:
+        n_rays = "every cell" if method == "exact" else "the boundary cells"
+        _say(f"{scene.name}: {'x'.join(map(str, scene.shape))} grid, {len(scene.lights)} light(s), "
+             f"method={method}, combine={combine}" + (f", samples={samples}" if method == "exact" else ""))
+        from .io.exr import write_exr
+        from .io.preview import write_png
+        from .propagate import propagate
 
-    start = time.perf_counter()
-    result = propagate(scene, method, combine, samples=samples, device=args.device,
-                       progress=Progress(f"propagating toward {n_rays}"))
-    seconds = time.perf_counter() - start
-    _say(f"propagated {result.stats['work']:,} ray steps in {seconds:.3f} s on {result.stats['device']}")
-    try:
-        outputs.outdir.mkdir(parents=True, exist_ok=True)
-        exr = write_exr(outputs.path(f"{stem}.exr"), result)
-        png = write_png(outputs.path(f"{stem}.png"), _preview(result, args.exposure))
-    except BaseException:
-        outputs.rollback()
-        raise
+        start = time.perf_counter()
+        result = propagate(scene, method, combine, samples=samples, device=device,
+                           progress=Progress(f"propagating toward {n_rays}"))
+        seconds = time.perf_counter() - start
+        _say(f"propagated {result.stats['work']:,} ray steps in {seconds:.3f} s on {result.stats['device']}")
+        write_exr(exr_temp, result)
+        write_png(png_temp, _preview(result, args.exposure))
+    exr, png = outputs.final(exr_temp), outputs.final(png_temp)
     _say(f"wrote {exr} (linear HDR shading, {len(scene.lights)} per-light layer(s))")
     _say(f"wrote {png} (tone-mapped preview)")
     _say(f"done in {time.perf_counter() - start:.3f} s")
@@ -138,31 +159,31 @@ def cmd_compare(args) -> None:
     method, combine, samples = _settings(args, scene)
     if args.resolution < 1:
         raise CommandError(f"--resolution must be >= 1, got {args.resolution}")
-    outputs = Outputs(_check_outdir(args.outdir))
+    device = _check_device(args.device)
     stem = Path(args.scene).stem
-    from .classic import shadow_map, shadow_volume
-    from .display import side_by_side
-    from .io.preview import write_png
-    from .propagate import propagate
+    outputs, (png_temp,) = _outputs(args, scene, [f"{stem}_compare.png"])
+    with outputs:
+        from .classic import shadow_map, shadow_volume
+        from .display import side_by_side
+        from .io.preview import write_png
+        from .propagate import propagate
 
-    start = time.perf_counter()
-    panels = {}
-    t0 = time.perf_counter()
-    panels[f"shadow mapping ({args.resolution} bins)"] = shadow_map(scene, resolution=args.resolution, combine=combine).shading
-    t1 = time.perf_counter()
-    panels["shadow volumes"] = shadow_volume(scene, combine=combine).shading
-    t2 = time.perf_counter()
-    panels[f"light ray-casting ({method})"] = propagate(scene, method, combine, samples=samples, device=args.device).shading
-    t3 = time.perf_counter()
-    _say(f"{scene.name}: shadow mapping {t1 - t0:.3f} s, shadow volumes {t2 - t1:.3f} s, ray casting {t3 - t2:.3f} s")
-    images = [_preview_2d(shading, args.exposure) for shading in panels.values()]
-    try:
-        outputs.outdir.mkdir(parents=True, exist_ok=True)
-        png = write_png(outputs.path(f"{stem}_compare.png"), side_by_side(images, labels=list(panels)))
-    except BaseException:
-        outputs.rollback()
-        raise
-    _say(f"wrote {png} ({', '.join(panels)})")
+        start = time.perf_counter()
+        panels = {}
+        t0 = time.perf_counter()
+        panels[f"shadow mapping ({args.resolution} bins)"] = shadow_map(scene, resolution=args.resolution,
+                                                                         combine=combine).shading
+        t1 = time.perf_counter()
+        panels["shadow volumes"] = shadow_volume(scene, combine=combine).shading
+        t2 = time.perf_counter()
+        panels[f"light ray-casting ({method})"] = propagate(scene, method, combine, samples=samples,
+                                                            device=device).shading
+        t3 = time.perf_counter()
+        _say(f"{scene.name}: shadow mapping {t1 - t0:.3f} s, shadow volumes {t2 - t1:.3f} s, "
+             f"ray casting {t3 - t2:.3f} s")
+        images = [_preview_2d(shading, args.exposure) for shading in panels.values()]
+        write_png(png_temp, side_by_side(images, labels=list(panels)))
+    _say(f"wrote {outputs.final(png_temp)} ({', '.join(panels)})")
     _say(f"done in {time.perf_counter() - start:.3f} s")
 
 
@@ -172,11 +193,12 @@ def cmd_animate(args) -> None:
     if not scene.animation:
         raise CommandError(f"{args.scene} has no [[animation]] keyframes to animate")
     outdir = _check_outdir(args.outdir)
+    device = _check_device(args.device)
     from .animate import animate
 
     start = time.perf_counter()
-    rows = animate(scene, outdir, method=method, combine=combine, samples=samples, device=args.device,
-                   frames=args.frames, progress=_say, exposure=args.exposure)
+    rows = animate(scene, outdir, method=method, combine=combine, samples=samples, device=device,
+                   frames=args.frames, progress=_say, exposure=args.exposure, inputs=[args.scene])
     _say(f"wrote {len(rows)} frame(s) to {outdir} in {time.perf_counter() - start:.3f} s")
 
 
@@ -185,31 +207,53 @@ def cmd_view(args) -> None:
     if scene.ndim != 3:
         raise CommandError(f"view needs a 3D scene; {args.scene} is {scene.ndim}D with shape {scene.shape}")
     method, combine, samples = _settings(args, scene)
-    outputs = Outputs(_check_outdir(args.outdir))
-    stem = Path(args.scene).stem
-    from .display import tonemap
-    from .io.preview import write_png
-    from .io.exr import write_image_exr
-    from .propagate import propagate
+    device = _check_device(args.device)
     from .render import Camera, render_view
 
     camera = Camera.from_scene(scene)
-    start = time.perf_counter()
-    result = propagate(scene, method, combine, samples=samples, device=args.device, progress=Progress("propagating"))
-    t1 = time.perf_counter()
-    image = render_view(scene, result, camera, device=args.device)
-    t2 = time.perf_counter()
-    _say(f"{scene.name}: propagated in {t1 - start:.3f} s ({method}), rendered {image.shape[1]}x{image.shape[0]} "
-         f"view in {t2 - t1:.3f} s")
+    stem = Path(args.scene).stem
+    outputs, (exr_temp, png_temp) = _outputs(args, scene, [f"{stem}_view.exr", f"{stem}_view.png"])
+    with outputs:
+        from .display import tonemap
+        from .io.exr import write_image_exr
+        from .io.preview import write_png
+        from .propagate import propagate
+
+        start = time.perf_counter()
+        result = propagate(scene, method, combine, samples=samples, device=device,
+                           progress=Progress("propagating"))
+        t1 = time.perf_counter()
+        image = render_view(scene, result, camera, device=device)
+        t2 = time.perf_counter()
+        _say(f"{scene.name}: propagated in {t1 - start:.3f} s ({method}), rendered {image.shape[1]}x{image.shape[0]} "
+             f"view in {t2 - t1:.3f} s")
+        write_image_exr(exr_temp, image)
+        write_png(png_temp, tonemap(image, exposure=args.exposure))
+    _say(f"wrote {outputs.final(exr_temp)} (HDR view)")
+    _say(f"wrote {outputs.final(png_temp)} (tone-mapped)")
+
+
+def _positive_int(text: str) -> int:
     try:
-        outputs.outdir.mkdir(parents=True, exist_ok=True)
-        exr = write_image_exr(outputs.path(f"{stem}_view.exr"), image)
-        png = write_png(outputs.path(f"{stem}_view.png"), tonemap(image, exposure=args.exposure))
-    except BaseException:
-        outputs.rollback()
-        raise
-    _say(f"wrote {exr} (HDR view)")
-    _say(f"wrote {png} (tone-mapped)")
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
+    return value
+
+
+def _exposure(text: str) -> float:
+    from .display import _MAX_EXPOSURE
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number of stops, got {text!r}") from None
+    if not math.isfinite(value) or abs(value) > _MAX_EXPOSURE:
+        raise argparse.ArgumentTypeError(f"must be a finite number of stops in [-{_MAX_EXPOSURE:g}, "
+                                         f"{_MAX_EXPOSURE:g}], got {text!r}")
+    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -224,9 +268,9 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("-o", "--outdir", required=True, help="folder for the outputs (created if missing)")
         p.add_argument("--method", choices=["bresenham", "exact"], help="default: the scene's [render] method")
         p.add_argument("--combine", choices=["mean", "sum"], help="default: the scene's [render] combine")
-        p.add_argument("--samples", type=int, help="sub-cell samples for --method exact")
+        p.add_argument("--samples", type=_positive_int, help="sub-cell samples for --method exact")
         p.add_argument("--device", default=None, help="Warp device, e.g. cpu or cuda:0 (default: Warp's default)")
-        p.add_argument("--exposure", type=float, default=0.0, help="preview exposure in stops")
+        p.add_argument("--exposure", type=_exposure, default=0.0, help="preview exposure in stops")
 
     p = sub.add_parser("render", help="propagate a scene; write EXR and a PNG preview")
     common(p)
@@ -237,7 +281,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_compare)
     p = sub.add_parser("animate", help="render the scene's keyframed animation incrementally")
     common(p)
-    p.add_argument("--frames", type=int, default=None, help="number of frames (default: the scene's)")
+    p.add_argument("--frames", type=_positive_int, default=None, help="number of frames (default: the scene's)")
     p.set_defaults(func=cmd_animate)
     p = sub.add_parser("view", help="render a 3D scene from its [camera]")
     common(p)
@@ -247,6 +291,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _raise_terminated)
     try:
         from .quiet import quiet_warp
 
@@ -257,9 +304,19 @@ def main(argv=None) -> int:
     except (CommandError, ValueError, TypeError, OSError) as exc:
         print(f"warp-mas: error: {exc}", file=sys.stderr)
         return EXIT_ERROR
+    except MemoryError as exc:
+        print(f"warp-mas: error: out of memory ({exc or 'no details'}); try a smaller grid, fewer lights "
+              f"or a smaller image", file=sys.stderr)
+        return EXIT_ERROR
+    except Terminated:
+        print("warp-mas: terminated", file=sys.stderr)
+        return EXIT_TERMINATED
     except KeyboardInterrupt:
         print("warp-mas: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     return 0
 
 
