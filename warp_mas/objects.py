@@ -51,6 +51,15 @@ __all__ = [
 #: Pillow-readable image suffixes accepted for 2D masks.
 IMAGE_SUFFIXES = (".png", ".bmp", ".gif", ".tif", ".tiff", ".jpg", ".jpeg")
 
+#: Largest magnitude of a coordinate, radius or offset, in cells. Grids hold at most 2**31
+#: cells, so nothing beyond this can touch one, and squares of such values stay far from
+#: float64 overflow (1e300 would overflow to inf and NaN in the geometry).
+MAX_COORDINATE = 1e12
+
+#: Largest mask image or voxel array read from a file (cells), checked from the file's header
+#: before its data is decoded: the largest grid a scene file may ask for (512**3).
+MAX_MASK_CELLS = 2 ** 27
+
 
 # --------------------------------------------------------------------------- validation
 
@@ -70,6 +79,8 @@ def _vector(value, length: int | None, name: str) -> tuple[float, ...]:
     out = tuple(float(v) for v in value)
     if not all(math.isfinite(v) for v in out):
         raise ValueError(f"{name} must be finite, got {value!r}")
+    if any(abs(v) > MAX_COORDINATE for v in out):
+        raise ValueError(f"{name} must be within +-{MAX_COORDINATE:g} (grid coordinates, in cells), got {value!r}")
     return out
 
 
@@ -89,6 +100,8 @@ def _radius(value, name: str) -> float:
     r = float(value)
     if not (math.isfinite(r) and r > 0.0):
         raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+    if r > MAX_COORDINATE:
+        raise ValueError(f"{name} must be <= {MAX_COORDINATE:g} (cells), got {value!r}")
     return r
 
 
@@ -148,6 +161,9 @@ def _window(lower, upper, shape) -> tuple[slice, ...] | None:
     """Index window of the cells whose centres may lie in ``[lower, upper]``, clipped to the grid."""
     window = []
     for lo, hi, n in zip(lower, upper, shape):
+        if not (lo <= hi):  # NaN bounds, or an empty box
+            return None
+        lo, hi = min(max(float(lo), -1.0), n + 1.0), min(max(float(hi), -1.0), n + 1.0)  # inf-safe
         start = max(0, math.ceil(lo - 0.5))
         stop = min(n, math.floor(hi - 0.5) + 1)
         if stop <= start:
@@ -416,6 +432,80 @@ class Polygon(_Shape):
 # --------------------------------------------------------------------------- array data
 
 
+def _too_many_cells(path: Path, what: str, shape) -> ValueError:
+    cells = math.prod(int(n) for n in shape)
+    return ValueError(f"mask file {str(path)!r} holds {what} of shape {tuple(int(n) for n in shape)} "
+                      f"({cells} cells), more than the limit of {MAX_MASK_CELLS} cells")
+
+
+def _npy_problem(path: Path) -> str | None:
+    """What is wrong with a ``.npy`` file whose header names more data than the file holds."""
+    try:
+        with open(path, "rb") as handle:
+            version = np.lib.format.read_magic(handle)
+            read = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+            shape, _, dtype = read(handle)
+            start = handle.tell()
+        need = math.prod(shape) * dtype.itemsize
+        have = path.stat().st_size - start
+    except Exception:  # noqa: BLE001 - only a better message is at stake; np.load's stands otherwise
+        return None
+    if need > have:
+        return (f"its header claims an array of shape {tuple(shape)} and dtype {dtype} ({need} bytes), "
+                f"but the file holds {have} bytes of data (truncated or damaged)")
+    return None
+
+
+def _read_npy(path: Path) -> np.ndarray:
+    """A ``.npy`` array, its header checked (size, and the file holding that much) before the data
+    is read; pickled object arrays are refused."""
+    try:
+        mapped = np.load(path, mmap_mode="r", allow_pickle=False)
+    except (OSError, ValueError, EOFError, SyntaxError, TypeError, OverflowError) as exc:
+        raise ValueError(f"cannot read mask file {str(path)!r}: {_npy_problem(path) or exc}") from None
+    if not isinstance(mapped, np.ndarray):  # pragma: no cover - np.load of a .npy gives an array
+        raise ValueError(f"cannot read mask file {str(path)!r}: not a single array")
+    if mapped.size > MAX_MASK_CELLS:
+        raise _too_many_cells(path, "an array", mapped.shape)
+    try:
+        return np.array(mapped)
+    except (OSError, ValueError) as exc:  # pragma: no cover - a file that shrank while read
+        raise ValueError(f"cannot read mask file {str(path)!r}: {exc}") from None
+
+
+#: Pillow modes of one channel deeper than 8 bits, and the value that is white in each.
+_DEEP_MODES = {"I;16": 65535.0, "I;16L": 65535.0, "I;16B": 65535.0, "I;16N": 65535.0, "I": 65535.0, "F": 1.0}
+
+
+def _read_image(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
+    """Luminance in ``[0, 1]`` at the image's own depth (8 or 16 bits) and alpha (or None).
+
+    The size in the header is checked before any pixel is decoded (a small file may claim a
+    huge image)."""
+    import warnings
+
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with Image.open(path) as image:
+                width, height = image.size
+                if width * height > MAX_MASK_CELLS:
+                    raise _too_many_cells(path, "an image", (height, width))
+                image.load()
+                if image.mode in _DEEP_MODES:
+                    white = _DEEP_MODES[image.mode]
+                    luminance = np.clip(np.asarray(image, dtype=np.float32) / np.float32(white), 0.0, 1.0)
+                else:
+                    luminance = np.asarray(image.convert("L"), dtype=np.float32) / 255.0
+                has_alpha = "A" in image.getbands() or "transparency" in image.info
+                alpha = np.asarray(image.convert("RGBA"), dtype=np.float32)[..., 3] / 255.0 if has_alpha else None
+    except (OSError, UnidentifiedImageError, Image.DecompressionBombError, SyntaxError, EOFError) as exc:
+        raise ValueError(f"cannot read mask image {str(path)!r}: {exc}") from None
+    return luminance, alpha
+
+
 def load_mask(path, ndim: int = 2, threshold: float = 0.5, invert: bool = False) -> np.ndarray:
     """Read a mask or density array from an image (2D) or a ``.npy`` file (2D or 3D).
 
@@ -429,7 +519,8 @@ def load_mask(path, ndim: int = 2, threshold: float = 0.5, invert: bool = False)
     threshold : float, optional
         Images only: a pixel is **inside** when its luminance (0 black .. 1 white) is
         ``< threshold``, i.e. dark pixels draw the object on a light background. Pixels whose
-        alpha is below one half are always outside.
+        alpha is below one half are always outside. 16-bit greyscale images are read at their
+        own depth (65535 is white).
     invert : bool, optional
         Swap inside and outside (images and boolean ``.npy`` masks), so that bright pixels
         draw the object.
@@ -444,21 +535,23 @@ def load_mask(path, ndim: int = 2, threshold: float = 0.5, invert: bool = False)
     Raises
     ------
     ValueError
-        Missing or unreadable file, wrong dimension, density outside ``[0, 1]``.
+        Missing or unreadable file, wrong dimension, density outside ``[0, 1]``, or more than
+        :data:`MAX_MASK_CELLS` cells (found from the file's header, before its data is read).
     """
     path = Path(os.fspath(path))
     if ndim not in (2, 3):
         raise ValueError(f"ndim must be 2 or 3, got {ndim!r}")
     if not _is_number(threshold) or not (0.0 <= float(threshold) <= 1.0):
         raise ValueError(f"threshold must be a number in [0, 1], got {threshold!r}")
-    if not path.is_file():
+    try:
+        exists = path.is_file()
+    except OSError as exc:  # a name longer than the file system allows, and the like
+        raise ValueError(f"cannot open mask file {str(path)[:200]!r}: {exc.strerror or exc}") from None
+    if not exists:
         raise ValueError(f"mask file {str(path)!r} does not exist")
     suffix = path.suffix.lower()
     if suffix == ".npy":
-        try:
-            data = np.load(path, allow_pickle=False)
-        except (OSError, ValueError) as exc:
-            raise ValueError(f"cannot read mask file {str(path)!r}: {exc}") from None
+        data = _read_npy(path)
         if data.ndim != ndim:
             raise ValueError(f"mask file {str(path)!r} holds a {data.ndim}D array of shape {data.shape}, "
                              f"expected {ndim}D")
@@ -476,16 +569,7 @@ def load_mask(path, ndim: int = 2, threshold: float = 0.5, invert: bool = False)
     if suffix in IMAGE_SUFFIXES:
         if ndim != 2:
             raise ValueError(f"images give 2D masks; use a .npy file for 3D voxels, got {str(path)!r}")
-        from PIL import Image, UnidentifiedImageError
-
-        try:
-            with Image.open(path) as image:
-                image.load()
-                luminance = np.asarray(image.convert("L"), dtype=np.float32) / 255.0
-                has_alpha = "A" in image.getbands() or "transparency" in image.info
-                alpha = np.asarray(image.convert("RGBA"), dtype=np.float32)[..., 3] / 255.0 if has_alpha else None
-        except (OSError, UnidentifiedImageError) as exc:
-            raise ValueError(f"cannot read mask image {str(path)!r}: {exc}") from None
+        luminance, alpha = _read_image(path)
         mask = luminance < float(threshold)
         if invert:
             mask = ~mask

@@ -30,8 +30,8 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
 import numpy as np
 
 from . import lights as light_groups
-from .objects import (Box, Cylinder, Disk, MaskObject, Polygon, Sphere, VoxelObject, load_mask,
-                      rasterize)
+from .objects import (MAX_COORDINATE, Box, Cylinder, Disk, MaskObject, Polygon, Sphere, VoxelObject,
+                      load_mask, rasterize)
 from .scene import EMPTY, FALLOFFS, OPAQUE, PointLight, Scene
 
 __all__ = ["load_scene", "parse_scene", "loads_scene", "SceneFileError", "SceneFileTypeError",
@@ -53,6 +53,8 @@ MAX_CELLS = 2 ** 27
 MAX_SAMPLES = 4096
 MAX_FRAMES = 100_000
 MAX_IMAGE_SIDE = 16384
+#: Most point lights a scene file may hold, all [[lights]] tables and groups together.
+MAX_LIGHTS = light_groups.MAX_COUNT
 
 TOP_KEYS = ("name", "grid", "materials", "objects", "lights", "render", "animation", "camera")
 GRID_KEYS = ("shape", "voxel_size", "origin", "background")
@@ -104,7 +106,10 @@ class SceneFileNotFoundError(SceneFileError, FileNotFoundError):
 
 
 def _fmt(value) -> str:
-    text = repr(value)
+    try:
+        text = repr(value)
+    except RecursionError:
+        return "<a value nested too deeply to show>"
     return text if len(text) <= 160 else text[:150] + " ...]"
 
 
@@ -211,6 +216,17 @@ class _Reader:
             self.fail(key, value, f"every component must be >= {minimum}")
         return tuple(float(v) for v in value)
 
+    def coords(self, value, key: str, length: int, what: str = "numbers") -> tuple[float, ...]:
+        """A point, offset or direction in grid coordinates: finite and within +-MAX_COORDINATE."""
+        out = self.vector(value, key, length, what)
+        if max(abs(v) for v in out) > MAX_COORDINATE:
+            self.fail(key, value, f"every component must be within +-{MAX_COORDINATE:g} (grid coordinates, in cells)")
+        return out
+
+    def length(self, value, key: str) -> float:
+        """A radius: a finite number in (0, MAX_COORDINATE]."""
+        return self.number(value, key, minimum=0.0, open_min=True, maximum=MAX_COORDINATE)
+
     def int_vector(self, value, key: str, length: int, minimum=None, maximum=None) -> tuple[int, ...]:
         if (not isinstance(value, list)
                 or not all(isinstance(v, int) and not isinstance(v, bool) for v in value)):
@@ -245,7 +261,11 @@ class _Reader:
         path = Path(value)
         if not path.is_absolute():
             path = (self.base_dir or Path.cwd()) / path
-        if not path.is_file():
+        try:
+            found = path.is_file()
+        except OSError as exc:  # e.g. a name longer than the file system allows
+            self.fail(key, value, f"cannot look up the file: {exc.strerror or exc}")
+        if not found:
             self.fail(key, value, f"file not found (looked for {str(path)!r})", SceneFileNotFoundError)
         return path
 
@@ -297,14 +317,14 @@ def _parse_object(r: _Reader, obj: Mapping, key: str, ndim: int, materials: Mapp
     k = lambda name: f"{key}.{name}"  # noqa: E731
 
     if kind == "box":
-        lo = r.vector(obj["min"], k("min"), ndim)
-        hi = r.vector(obj["max"], k("max"), ndim)
+        lo = r.coords(obj["min"], k("min"), ndim)
+        hi = r.coords(obj["max"], k("max"), ndim)
         if any(h <= l for l, h in zip(lo, hi)):
             r.fail(k("max"), obj["max"], f"must be > min = {obj['min']!r} on every axis")
         return Box(min=lo, max=hi, material=material)
     if kind in ("disk", "sphere"):
-        center = r.vector(obj["center"], k("center"), ndim)
-        radius = r.number(obj["radius"], k("radius"), minimum=0.0, open_min=True)
+        center = r.coords(obj["center"], k("center"), ndim)
+        radius = r.length(obj["radius"], k("radius"))
         cls = Disk if kind == "disk" else Sphere
         return cls(center=center, radius=radius, material=material)
     if kind == "polygon":
@@ -313,14 +333,14 @@ def _parse_object(r: _Reader, obj: Mapping, key: str, ndim: int, materials: Mapp
             r.type_fail(k("points"), points, "must be a list of [y, x] points")
         if len(points) < 3:
             r.fail(k("points"), points, "must hold at least 3 points")
-        pts = tuple(r.vector(p, f"{k('points')}[{i}]", 2, "numbers [y, x]") for i, p in enumerate(points))
+        pts = tuple(r.coords(p, f"{k('points')}[{i}]", 2, "numbers [y, x]") for i, p in enumerate(points))
         return Polygon(points=pts, material=material)
     if kind == "cylinder":
-        start = r.vector(obj["start"], k("start"), 3)
-        end = r.vector(obj["end"], k("end"), 3)
+        start = r.coords(obj["start"], k("start"), 3)
+        end = r.coords(obj["end"], k("end"), 3)
         if start == end:
             r.fail(k("end"), obj["end"], "must differ from start (a cylinder needs an axis)")
-        radius = r.number(obj["radius"], k("radius"), minimum=0.0, open_min=True)
+        radius = r.length(obj["radius"], k("radius"))
         return Cylinder(start=start, end=end, radius=radius, material=material)
     # mask / voxels
     path = r.file(obj["path"], k("path"))
@@ -346,7 +366,8 @@ def _inside(point, shape) -> bool:
     return all(0.0 <= p < n for p, n in zip(point, shape))
 
 
-def _parse_light(r: _Reader, light: Mapping, key: str, shape: tuple[int, ...]) -> list[PointLight]:
+def _parse_light(r: _Reader, light: Mapping, key: str, shape: tuple[int, ...], before: int = 0) -> list[PointLight]:
+    """The point lights of one [[lights]] table; ``before`` lights came from the tables above it."""
     ndim = len(shape)
     kind = r.choice(light.get("kind", "point"), f"{key}.kind", tuple(LIGHT_KEYS))
     if kind not in LIGHTS_BY_NDIM[ndim]:
@@ -360,16 +381,24 @@ def _parse_light(r: _Reader, light: Mapping, key: str, shape: tuple[int, ...]) -
         intensity=r.number(light.get("intensity", 1.0), k("intensity"), minimum=0.0),
         falloff=r.choice(light.get("falloff", "none"), k("falloff"), FALLOFFS),
     )
-    count = lambda: r.integer(light["count"], k("count"), 1, light_groups.MAX_COUNT)  # noqa: E731
-    radius = lambda: r.number(light["radius"], k("radius"), minimum=0.0, open_min=True)  # noqa: E731
+
+    def within_total(name: str, n: int) -> int:
+        if before + n > MAX_LIGHTS:
+            r.fail(k(name), light[name], f"brings the scene to {before + n} lights, more than the limit of "
+                                         f"{MAX_LIGHTS} in all [[lights]] tables together")
+        return n
+
+    count = lambda: within_total("count", r.integer(light["count"], k("count"), 1, light_groups.MAX_COUNT))  # noqa: E731,E501
+    radius = lambda: r.length(light["radius"], k("radius"))  # noqa: E731
 
     def centre():
-        c = r.vector(light["center"], k("center"), ndim)
+        c = r.coords(light["center"], k("center"), ndim)
         if not _inside(c, shape):
             r.fail(k("center"), light["center"], f"is outside the grid of shape {list(shape)}")
         return c
 
     if kind == "point":
+        within_total("position", 1)
         position = r.vector(light["position"], k("position"), ndim)
         if not _inside(position, shape):
             r.fail(k("position"), light["position"],
@@ -377,8 +406,8 @@ def _parse_light(r: _Reader, light: Mapping, key: str, shape: tuple[int, ...]) -
         return [PointLight(position=position, **common)]
 
     if kind == "line":
-        start = r.vector(light["start"], k("start"), ndim)
-        end = r.vector(light["end"], k("end"), ndim)
+        start = r.coords(light["start"], k("start"), ndim)
+        end = r.coords(light["end"], k("end"), ndim)
         group = light_groups.line_lights(start, end, count(), **common)
         blame = lambda p: "start" if np.linalg.norm(np.subtract(p, start)) <= np.linalg.norm(np.subtract(p, end)) else "end"  # noqa: E731,E501
     elif kind == "circle":
@@ -396,15 +425,15 @@ def _parse_light(r: _Reader, light: Mapping, key: str, shape: tuple[int, ...]) -
         if isinstance(axis, str):
             r.choice(axis, k(axis_key), tuple(light_groups.AXES), context=" or a 3-vector")
         else:
-            axis = r.vector(axis, k(axis_key), 3)
+            axis = r.coords(axis, k(axis_key), 3)
             if not any(axis):
                 r.fail(k(axis_key), light[axis_key], "must not be the zero vector")
         group = light_groups.disk_lights(c, radius(), count(), axis=axis, **common)
         blame = lambda p: "radius"  # noqa: E731
     elif kind == "rect":
         c = centre()
-        u = r.vector(light["u"], k("u"), 3)
-        v = r.vector(light["v"], k("v"), 3)
+        u = r.coords(light["u"], k("u"), 3)
+        v = r.coords(light["v"], k("v"), 3)
         if not any(u):
             r.fail(k("u"), light["u"], "must not be the zero vector")
         if not any(v):
@@ -414,6 +443,7 @@ def _parse_light(r: _Reader, light: Mapping, key: str, shape: tuple[int, ...]) -
         counts = r.int_vector(light["counts"], k("counts"), 2, minimum=1, maximum=light_groups.MAX_COUNT)
         if counts[0] * counts[1] > light_groups.MAX_COUNT:
             r.fail(k("counts"), light["counts"], f"gives more than {light_groups.MAX_COUNT} lights")
+        within_total("counts", counts[0] * counts[1])
         group = light_groups.rect_lights(c, u, v, counts, **common)
 
         def blame(p):
@@ -443,7 +473,7 @@ def _parse_lights(r: _Reader, data: Mapping, shape: tuple[int, ...]) -> list[Poi
         r.fail("lights", entries, "a scene needs at least one [[lights]] table")
     out: list[PointLight] = []
     for i, light in enumerate(entries):
-        out.extend(_parse_light(r, light, f"lights[{i}]", shape))
+        out.extend(_parse_light(r, light, f"lights[{i}]", shape, len(out)))
     return out
 
 
@@ -473,7 +503,7 @@ def _parse_animation(r: _Reader, data: Mapping, n_objects: int, ndim: int) -> li
             if number in seen:
                 r.fail(f"{fkey}.frame", number, f"frame {number} already has a keyframe ({key}.keyframes[{seen[number]}])")
             seen[number] = j
-            keyframes.append({"frame": number, "offset": r.vector(frame["offset"], f"{fkey}.offset", ndim),
+            keyframes.append({"frame": number, "offset": r.coords(frame["offset"], f"{fkey}.offset", ndim),
                               "_key": f"{fkey}.frame"})
         keyframes.sort(key=lambda kf: kf["frame"])
         tracks.append({"object": obj, "keyframes": keyframes})
@@ -490,6 +520,10 @@ def _parse_render(r: _Reader, data: Mapping, tracks: list[dict]) -> dict:
         render["combine"] = r.choice(table["combine"], "render.combine", COMBINES)
     if "samples" in table:
         render["samples"] = r.integer(table["samples"], "render.samples", 1, MAX_SAMPLES)
+        if render["samples"] != 1 and render["method"] != "exact":
+            r.fail("render.samples", table["samples"], f"sub-cell samples apply to method = 'exact' only, but "
+                                                       f"render.method is {render['method']!r}; add "
+                                                       f"method = \"exact\" to [render] or remove samples")
     last = max((kf["frame"] for t in tracks for kf in t["keyframes"]), default=0)
     if "frames" in table:
         frames = r.integer(table["frames"], "render.frames", 1, MAX_FRAMES)
@@ -514,10 +548,10 @@ def _parse_camera(r: _Reader, data: Mapping, shape: tuple[int, ...]) -> dict | N
     if len(shape) != 3:
         r.fail("camera", table, f"a camera needs a 3D grid, but grid.shape = {list(shape)} is 2D")
     r.keys(table, "camera", CAMERA_KEYS, required=("position",))
-    position = r.vector(table["position"], "camera.position", 3)
-    look_at = (r.vector(table["look_at"], "camera.look_at", 3) if "look_at" in table
+    position = r.coords(table["position"], "camera.position", 3)
+    look_at = (r.coords(table["look_at"], "camera.look_at", 3) if "look_at" in table
                else tuple(n / 2.0 for n in shape))
-    up = r.vector(table["up"], "camera.up", 3) if "up" in table else CAMERA_DEFAULTS["up"]
+    up = r.coords(table["up"], "camera.up", 3) if "up" in table else CAMERA_DEFAULTS["up"]
     fov = r.number(table.get("fov_deg", CAMERA_DEFAULTS["fov_deg"]), "camera.fov_deg", 0.0, 180.0,
                    open_min=True, open_max=True)
     size = (r.int_vector(table["size"], "camera.size", 2, minimum=1, maximum=MAX_IMAGE_SIDE) if "size" in table
@@ -599,6 +633,8 @@ def loads_scene(text: str, source: str = "<string>", base_dir=None) -> Scene:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SceneFileError(f"{source}: invalid TOML: {exc}", str(source)) from None
+    except RecursionError:
+        raise SceneFileError(f"{source}: invalid TOML: arrays or tables nested too deeply", str(source)) from None
     return parse_scene(data, source=source, base_dir=base_dir)
 
 
