@@ -43,6 +43,11 @@ class Blackboard:
         self.n_lights = int(n_lights)
         self.n_cells = int(np.prod(self.grid))
         self.device = wp.get_device(device)
+        from .memory import require
+
+        require(self.n_lights * self.n_cells * 4 * 8, f"a blackboard of {self.n_lights} light(s) x {self.n_cells} cells",
+                "use fewer lights or a smaller grid (propagate(..., per_light=False) works in batches)",
+                device=self.device)
         #: ``(n_lights, n_cells)`` records ``(r, g, b, count)``, int64, sums scaled by ``2**40``.
         self.records = zeros_records((self.n_lights, self.n_cells), self.device)
 

@@ -208,6 +208,23 @@ def propagate_combined(dscene: DeviceScene, method: str, combine: str, samples: 
     return total, work
 
 
+def check_memory(scene: Scene, per_light: bool, device=None) -> int:
+    """Refuse, before allocating, a propagation estimated not to fit in the memory available
+    (``warp_mas.memory``); returns the estimate in bytes."""
+    from .memory import propagation_bytes, require
+
+    n_cells, n_lights = int(np.prod(scene.shape)), len(scene.lights)
+    grid = "x".join(map(str, scene.shape))
+    if per_light:
+        what = f"propagate with per_light=True: {n_lights} light(s) on a {grid} grid"
+        remedy = ("pass per_light=False (lights in batches, only the combined shading kept) or use fewer lights"
+                  if n_lights > 1 else "use a smaller grid")
+    else:
+        what = f"propagate with per_light=False on a {grid} grid"
+        remedy = "use a smaller grid"
+    return require(propagation_bytes(n_cells, n_lights, per_light, BATCH_BYTES), what, remedy, device=device)
+
+
 def propagate(scene: Scene, method: str | None = None, combine: str | None = None, *, samples: int | None = None,
               device=None, per_light: bool = True, progress=None) -> Result:
     """Propagate every light through the scene and compute its shading.
@@ -243,10 +260,21 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
     Result
         ``shading`` (grid + (3,)), ``per_light`` ((n_lights,) + grid + (3,)), ``blackboard`` and
         ``stats`` (``seconds``, ``work``: cells visited by all rays, ``full``: True).
+    Raises
+    ------
+    ValueError, TypeError
+        For an invalid argument, before anything is allocated.
+    warp_mas.memory.InsufficientMemoryError
+        (a ``MemoryError`` and a ``ValueError``) when the estimated memory (per light and cell
+        with ``per_light=True``) is more than the device or host has available; the message
+        names the way out (``per_light=False``, fewer lights, a smaller grid).
     """
     method, combine, samples = resolve_settings(scene, method, combine, samples)
     if not isinstance(per_light, bool):
         raise TypeError(f"per_light must be True or False, got {per_light!r}")
+    if progress is not None and not callable(progress):
+        raise TypeError(f"progress must be a callable progress(done, total) or None, got {progress!r}")
+    check_memory(scene, per_light, device)
     start = time.perf_counter()
     dscene = DeviceScene(scene, device)
     if not per_light:

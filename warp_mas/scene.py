@@ -164,10 +164,33 @@ class Scene:
         return Scene(**fields)
 
 
+#: Host bytes per absorption value while validating: the float32 copy and a boolean temporary.
+_VALIDATE_BYTES = 4 + 1
+
+
+def _check_shape_before_copy(absorption) -> None:
+    """Shape and memory checks of an array-like that already has a shape (a NumPy array, a
+    broadcast view), before it is copied: a huge view must not be materialised first."""
+    shape = getattr(absorption, "shape", None)
+    if not isinstance(shape, tuple) or not all(isinstance(n, (int, np.integer)) for n in shape):
+        return
+    if len(shape) not in (3, 4) or shape[-1] != 3:
+        raise ValueError(f"absorption must have shape (ny, nx, 3) or (nz, ny, nx, 3), got {shape}")
+    cells = math.prod(int(n) for n in shape[:-1])
+    if cells > MAX_CELLS:
+        raise ValueError(f"absorption has {cells} cells, more than the {MAX_CELLS} that 32-bit cell "
+                         f"indices address, got shape {shape}")
+    from .memory import require
+
+    require(cells * 3 * _VALIDATE_BYTES, f"Scene.absorption of shape {shape} (copied as float32)",
+            "use a smaller grid", host=True)
+
+
 def validate_absorption(absorption) -> np.ndarray:
     """Check an absorption grid and return it as a C-contiguous float32 array (a copy)."""
     if hasattr(absorption, "numpy") and not isinstance(absorption, np.ndarray):
         absorption = absorption.numpy()  # a Warp array
+    _check_shape_before_copy(absorption)
     try:
         grid = np.array(absorption, dtype=np.float32, order="C", copy=True)
     except (TypeError, ValueError):
@@ -193,6 +216,8 @@ def validate_lights(lights, shape: tuple[int, ...]) -> list[PointLight]:
     """Check that there is at least one light and that each lies inside the grid."""
     if isinstance(lights, PointLight):
         lights = [lights]
+    if lights is None or isinstance(lights, (str, bytes)) or not hasattr(lights, "__iter__"):
+        raise TypeError(f"lights must be a PointLight or a sequence of PointLight, got {lights!r}")
     lights = list(lights)
     if not lights:
         raise ValueError("lights must hold at least one PointLight, got []")

@@ -156,6 +156,11 @@ def read_nvdb(path, shape, *, device=None) -> np.ndarray:
     if not path.is_file():
         raise FileNotFoundError(f"no such NanoVDB file: {str(path)!r}")
     device = wp.get_device(device)
+    from ..memory import require
+
+    # the sampled array (Vec3f at most) on the device and its copy on the host
+    require(math.prod(dims) * 3 * 4 * 2, f"read_nvdb with shape = {dims}", "pass the shape of the grid that "
+            "was written (NanoVDB stores no dense extent), or read a smaller part", device=device)
     with open(path, "rb") as handle:
         volume = wp.Volume.load_from_nvdb(handle, device=device)
     type_str = volume.get_grid_info().type_str

@@ -320,6 +320,18 @@ def _check_threshold(opaque_threshold) -> float:
     return value
 
 
+#: Bytes per pixel of a view: the float32 RGB image on the device and its copy on the host.
+BYTES_PER_PIXEL = 2 * 3 * 4
+
+
+def _check_image_memory(camera: Camera, device) -> None:
+    from ..memory import require
+
+    h, w = camera.size
+    require(h * w * BYTES_PER_PIXEL, f"a view of Camera.size = ({h}, {w})",
+            "use a smaller Camera.size (camera.size in the scene file)", device=device)
+
+
 class ViewRenderer:
     """A 3D scene and its shading uploaded to a device once, for rendering many views.
 
@@ -376,6 +388,7 @@ class ViewRenderer:
         camera = _check_camera(self.scene, camera)
         _check_options(exposure, ambient, albedo)
         _background(background)
+        _check_image_memory(camera, self.device)
         image = wp.empty(camera.size, dtype=wp.vec3, device=self.device)
         self.launch(camera, image, background=background, exposure=exposure, ambient=ambient, albedo=albedo)
         return image.numpy()
@@ -438,5 +451,6 @@ def render_view(
     _check_options(exposure, ambient, albedo)
     _check_threshold(opaque_threshold)
     _background(background)
+    _check_image_memory(camera, device)
     renderer = ViewRenderer(scene, result, opaque_threshold=opaque_threshold, device=device)
     return renderer.render(camera, background=background, exposure=exposure, ambient=ambient, albedo=albedo)
