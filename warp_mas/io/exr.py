@@ -332,7 +332,48 @@ def write_image_exr(path, image, *, attributes: dict | None = None, compression:
 # Reading
 
 
-def _parse_attributes(header: dict) -> dict:
+class ExrFileError(ValueError):
+    """An EXR file that cannot be read back: not OpenEXR, truncated or damaged, or with a
+    warp-mas layout or metadata that does not add up. The message names the file and what is
+    wrong; ``path`` is the file."""
+
+    def __init__(self, path, problem: str):
+        super().__init__(f"{path}: {problem}")
+        self.path = str(path)
+
+
+def _json_attribute(path, name: str, value):
+    if not isinstance(value, str):
+        raise ExrFileError(path, f"metadata {name} must be a JSON string, got {type(value).__name__}")
+    try:
+        return json.loads(value)
+    except (ValueError, RecursionError) as exc:
+        raise ExrFileError(path, f"metadata {name} is not valid JSON ({exc})") from None
+
+
+def _numbers(path, name: str, value, kind=float, length=None) -> tuple:
+    try:
+        out = tuple(kind(v) for v in (np.asarray(value).ravel() if not isinstance(value, list) else value))
+    except (TypeError, ValueError, OverflowError):
+        raise ExrFileError(path, f"metadata {name} must be a list of numbers, got {_short(value)}") from None
+    if length is not None and len(out) not in length:
+        raise ExrFileError(path, f"metadata {name} must have {' or '.join(map(str, length))} components, "
+                                 f"got {_short(value)}")
+    if kind is float and not all(math.isfinite(v) for v in out):
+        raise ExrFileError(path, f"metadata {name} must be finite, got {_short(value)}")
+    return out
+
+
+def _short(value) -> str:
+    try:
+        text = repr(value)
+    except Exception:  # noqa: BLE001 - damaged attributes can fail to print
+        return f"<an unprintable {type(value).__name__}>"
+    return text if len(text) <= 80 else text[:75] + " ..."
+
+
+def _parse_attributes(header: dict, path="<exr>") -> dict:
+    """The ``warpmas_*`` attributes of a part header as plain values, checked."""
     meta = {}
     for name, value in header.items():
         if not name.startswith(PREFIX):
@@ -340,19 +381,32 @@ def _parse_attributes(header: dict) -> dict:
         key = name[len(PREFIX):]
         if key == "slice":
             continue
-        if key in _JSON_KEYS and isinstance(value, str):
-            value = json.loads(value)
+        if key in _JSON_KEYS:
+            value = _json_attribute(path, name, value)
             if key in ("light_positions", "light_colors"):
-                value = [tuple(float(v) for v in item) for item in value]
+                if not isinstance(value, list):
+                    raise ExrFileError(path, f"metadata {name} must be a list of points, got {_short(value)}")
+                value = [_numbers(path, name, item, length=(2, 3) if key == "light_positions" else (3,))
+                         for item in value]
             elif key == "light_intensities":
-                value = [float(v) for v in value]
+                if not isinstance(value, list):
+                    raise ExrFileError(path, f"metadata {name} must be a list of numbers, got {_short(value)}")
+                value = list(_numbers(path, name, value))
+            elif key == "light_falloffs":
+                if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+                    raise ExrFileError(path, f"metadata {name} must be a list of strings, got {_short(value)}")
             elif key == "voxel_size":
-                value = float(value)
+                (value,) = _numbers(path, name, [value] if not isinstance(value, list) else value, length=(1,))
         elif key == "shape":
-            value = tuple(int(v) for v in np.asarray(value).ravel())
+            value = _numbers(path, name, value, kind=int, length=(2, 3))
         elif key == "origin":
-            value = tuple(float(v) for v in np.asarray(value).ravel())
+            value = _numbers(path, name, value, length=(2, 3))
+        elif key in ("ndim", "samples", "n_lights"):
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ExrFileError(path, f"metadata {name} must be an integer, got {_short(value)}")
         meta[key] = value
+    if "ndim" in meta and meta["ndim"] not in (2, 3):
+        raise ExrFileError(path, f"metadata {PREFIX}ndim must be 2 or 3, got {meta['ndim']!r}")
     return meta
 
 
@@ -364,23 +418,84 @@ def _compression_name(header: dict) -> str | None:
     return None if value is None else str(value)
 
 
-def _layers(channels: dict, where: str) -> tuple[np.ndarray, list[np.ndarray], bool]:
+def _channels_of(path, part, where: str) -> dict:
+    try:
+        channels = part.channels
+    except Exception as exc:  # noqa: BLE001 - the bindings raise assorted errors on damaged data
+        raise ExrFileError(path, f"{where}: cannot read the pixels ({type(exc).__name__}: {exc})") from None
+    if not channels:
+        raise ExrFileError(path, f"{where} has no readable channels (truncated or damaged pixel data)")
+    return channels
+
+
+def _layers(channels: dict, where: str, path="<exr>") -> tuple[np.ndarray, list[np.ndarray], bool]:
     """The ``RGB`` pixels and the ``lightNNN`` layers (in index order) of one part."""
     if "RGB" in channels:
         rgb = channels["RGB"].pixels
     elif "RGBA" in channels:
         rgb = channels["RGBA"].pixels[..., :3]
     else:
-        raise ValueError(f"{where} has no R, G, B channels (channels: {sorted(channels)})")
+        raise ExrFileError(path, f"{where} has no R, G, B channels (channels: {sorted(channels)})")
+    if rgb is None or rgb.ndim != 3 or rgb.shape[-1] != 3:
+        raise ExrFileError(path, f"{where}: the RGB pixels have shape {getattr(rgb, 'shape', None)}, not (h, w, 3)")
     half = rgb.dtype == np.float16
     lights = sorted((int(m.group(1)), key) for key in channels if (m := LIGHT_LAYER.match(key)))
     layers = []
     for _, key in lights:
         pixels = channels[key].pixels
-        if pixels.ndim != 3 or pixels.shape[-1] < 3:
-            raise ValueError(f"{where} layer {key!r} is not an RGB layer (shape {pixels.shape})")
+        if pixels is None or pixels.ndim != 3 or pixels.shape[-1] < 3 or pixels.shape[:2] != rgb.shape[:2]:
+            raise ExrFileError(path, f"{where} layer {key!r} is not an RGB layer of the image's size "
+                                     f"(shape {getattr(pixels, 'shape', None)})")
         layers.append(np.asarray(pixels[..., :3], dtype=np.float32))
     return np.asarray(rgb, dtype=np.float32), layers, half
+
+
+def _slice_order(path, parts: list, names: list[str]) -> list[int]:
+    """Part indices in increasing slice index; every part must be a slice, indices 0..n-1."""
+    indices = []
+    for k, part in enumerate(parts):
+        header = part.header
+        if PREFIX + "slice" in header:
+            index = header[PREFIX + "slice"]
+            if isinstance(index, bool) or not isinstance(index, int):
+                raise ExrFileError(path, f"part {k} has a non-integer {PREFIX}slice = {_short(index)}")
+        else:
+            match = SLICE_PART.match(names[k] or "")
+            if match is None:
+                raise ExrFileError(path, f"the metadata says a volume ({PREFIX}ndim = 3), but part {k} "
+                                         f"({names[k]!r}) is not a slice (sliceNNNN, with {PREFIX}slice)")
+            index = int(match.group(1))
+        indices.append(int(index))
+    if sorted(indices) != list(range(len(parts))):
+        raise ExrFileError(path, f"the slice indices {sorted(indices)[:10]} are not 0..{len(parts) - 1}")
+    return sorted(range(len(parts)), key=lambda k: indices[k])
+
+
+def _pixel_bytes(header: dict) -> int:
+    """Bytes the bindings allocate for one part, from its header: data window x channels x 4."""
+    lo, hi = (np.asarray(v, dtype=np.int64).ravel() for v in header["dataWindow"])
+    width, height = int(hi[0] - lo[0] + 1), int(hi[1] - lo[1] + 1)
+    if width < 1 or height < 1:
+        raise ValueError(f"an empty data window {lo.tolist()}..{hi.tolist()}")
+    return width * height * max(1, len(header.get("channels", ()))) * 4
+
+
+def _check_pixel_memory(path) -> None:
+    """Read the headers only, and refuse a file whose data windows claim more memory than there
+    is (a damaged header can claim gigapixels) before the pixels are read."""
+    from ..memory import InsufficientMemoryError, require
+
+    try:
+        headers = [part.header for part in OpenEXR.File(str(path), header_only=True).parts]
+        needed = 2 * sum(_pixel_bytes(h) for h in headers)  # the bindings' arrays and our float32 copy
+    except Exception as exc:  # noqa: BLE001 - RuntimeError, UnicodeDecodeError, KeyError, ... on damage
+        raise ExrFileError(path, f"not a readable OpenEXR file (truncated or damaged?): "
+                                 f"{type(exc).__name__}: {_short(exc)}") from None
+    try:
+        require(needed, "its header claims pixels that", "the file is damaged, or too large for this machine",
+                host=True)
+    except InsufficientMemoryError as exc:
+        raise ExrFileError(path, str(exc)) from None
 
 
 def read_exr(path) -> ExrData:
@@ -396,44 +511,65 @@ def read_exr(path) -> ExrData:
     -------
     ExrData
         float32 arrays (half files are widened) and the metadata.
+
+    Raises
+    ------
+    FileNotFoundError
+        No such file.
+    ExrFileError
+        A ``ValueError`` naming the file and what is wrong: not an OpenEXR file, truncated or
+        damaged data, or a warp-mas layout or metadata that does not match the pixels.
     """
     path = as_path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no such EXR file: {str(path)!r}")
-    exr = OpenEXR.File(str(path))
-    parts = list(exr.parts)
+    _check_pixel_memory(path)
+    try:
+        exr = OpenEXR.File(str(path))
+        parts = list(exr.parts)
+    except Exception as exc:  # noqa: BLE001 - RuntimeError, UnicodeDecodeError, ... from the bindings
+        raise ExrFileError(path, f"not a readable OpenEXR file (truncated or damaged?): "
+                                 f"{type(exc).__name__}: {exc}") from None
+    if not parts:
+        raise ExrFileError(path, "holds no image parts (truncated or damaged)")
     first = parts[0].header
-    meta = _parse_attributes(first)
+    meta = _parse_attributes(first, path)
 
-    names = [p.header.get("name", "") for p in parts]
-    sliced = meta.get("ndim") == 3 or (len(parts) > 1 and all(SLICE_PART.match(n or "") for n in names))
+    names = [p.header.get("name", "") or "" for p in parts]
+    sliced = meta.get("ndim") == 3 or (len(parts) > 1 and all(SLICE_PART.match(n) for n in names))
     if sliced:
-        def slice_index(k):
-            header = parts[k].header
-            if PREFIX + "slice" in header:
-                return int(header[PREFIX + "slice"])
-            return int(SLICE_PART.match(names[k]).group(1))
-
-        order = sorted(range(len(parts)), key=slice_index)
-        read = [_layers(parts[k].channels, f"{path} part {names[k]!r}") for k in order]
+        order = _slice_order(path, parts, names)
+        read = [_layers(_channels_of(path, parts[k], f"part {names[k]!r}"), f"part {names[k]!r}", path)
+                for k in order]
+        shapes = {r[0].shape for r in read}
+        if len(shapes) != 1:
+            raise ExrFileError(path, f"the slices have different sizes {sorted(shapes)}")
         shading = np.ascontiguousarray(np.stack([r[0] for r in read]))
         counts = {len(r[1]) for r in read}
         if len(counts) != 1:
-            raise ValueError(f"{path}: the slices hold different numbers of light layers {sorted(counts)}")
+            raise ExrFileError(path, f"the slices hold different numbers of light layers {sorted(counts)}")
         n = counts.pop()
         per_light = np.ascontiguousarray(np.stack([np.stack(r[1]) for r in read], axis=1)) if n else None
         half = read[0][2]
         meta.setdefault("layout", "slices")
     else:
         if len(parts) > 1:
-            raise ValueError(f"{path} has {len(parts)} parts that are not named slice0000, slice0001, ...; "
-                             f"cannot tell which holds the shading")
-        rgb, layers, half = _layers(parts[0].channels, str(path))
+            raise ExrFileError(path, f"has {len(parts)} parts that are not named slice0000, slice0001, ...; "
+                                     f"cannot tell which holds the shading")
+        if meta.get("ndim", 2) != 2:  # pragma: no cover - ndim 3 is read as slices above
+            raise ExrFileError(path, f"metadata says ndim = {meta['ndim']} but the file is one 2D image")
+        rgb, layers, half = _layers(_channels_of(path, parts[0], "the image"), "the image", path)
         shading = np.ascontiguousarray(rgb)
         per_light = np.ascontiguousarray(np.stack(layers)) if layers else None
         meta.setdefault("layout", "single")
     meta["compression"] = _compression_name(first)
     meta["half"] = bool(half)
     if "shape" in meta and tuple(meta["shape"]) != shading.shape[:-1]:
-        raise ValueError(f"{path}: metadata says shape {meta['shape']} but the pixels have shape {shading.shape[:-1]}")
+        raise ExrFileError(path, f"metadata says shape {meta['shape']} but the pixels have shape {shading.shape[:-1]}")
+    if per_light is not None and "n_lights" in meta and meta["n_lights"] != per_light.shape[0]:
+        raise ExrFileError(path, f"metadata says {meta['n_lights']} lights but the file has {per_light.shape[0]} "
+                                 f"light layers")
+    lists = [k for k in ("light_positions", "light_colors", "light_intensities", "light_falloffs") if k in meta]
+    if "n_lights" in meta and any(len(meta[k]) != meta["n_lights"] for k in lists):
+        raise ExrFileError(path, f"metadata light lists do not all hold n_lights = {meta['n_lights']} entries")
     return ExrData(shading=shading, per_light=per_light, metadata=meta)

@@ -12,6 +12,8 @@ pads to 8^3 leaves) hold the background value 0.
 from __future__ import annotations
 
 import math
+import struct
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +22,16 @@ import warp as wp
 from .atomic import as_path, atomic_path
 
 CHANNELS = ("rgb", "luminance")
+
+
+class NvdbFileError(ValueError):
+    """A ``.nvdb`` file that cannot be read: not NanoVDB, truncated, or damaged (bad header,
+    compressed data or grid structure). The message names the file and what is wrong."""
+
+    def __init__(self, path, problem: str):
+        super().__init__(f"{path}: {problem}")
+        self.path = str(path)
+
 CODECS = ("zip", "none", "blosc")
 
 #: Rec. 709 / sRGB luminance weights for linear RGB.
@@ -150,6 +162,14 @@ def read_nvdb(path, shape, *, device=None) -> np.ndarray:
     ndarray of float32
         ``(nz, ny, nx, 3)`` for a ``Vec3f`` grid, ``(nz, ny, nx)`` for a ``float`` grid, in
         array order (the inverse of the transpose in :func:`write_nvdb`).
+
+    Raises
+    ------
+    NvdbFileError
+        A ``ValueError`` naming the file and what is wrong with it (truncated, damaged, not
+        NanoVDB, a grid type other than ``float`` and ``Vec3f``).
+    warp_mas.memory.InsufficientMemoryError
+        When ``shape`` asks for more memory than is available, before anything is read.
     """
     path = as_path(path)
     dims = _check_shape(shape)
@@ -162,8 +182,13 @@ def read_nvdb(path, shape, *, device=None) -> np.ndarray:
     require(math.prod(dims) * 3 * 4 * 2, f"read_nvdb with shape = {dims}", "pass the shape of the grid that "
             "was written (NanoVDB stores no dense extent), or read a smaller part", device=device)
     with open(path, "rb") as handle:
-        volume = wp.Volume.load_from_nvdb(handle, device=device)
-    type_str = volume.get_grid_info().type_str
+        data = handle.read()
+    try:
+        volume = wp.Volume.load_from_nvdb(data, device=device)
+        type_str = volume.get_grid_info().type_str
+    except (RuntimeError, struct.error, zlib.error, ValueError, IndexError, OverflowError, TypeError) as exc:
+        raise NvdbFileError(path, f"not a readable NanoVDB file (truncated or damaged?): "
+                                  f"{type(exc).__name__}: {exc}") from None
     if type_str == "Vec3f":
         out = wp.zeros(dims + (3,), dtype=wp.float32, device=device)
         wp.launch(_sample_vec3, dim=dims, inputs=[volume.id], outputs=[out], device=device)
@@ -171,5 +196,5 @@ def read_nvdb(path, shape, *, device=None) -> np.ndarray:
         out = wp.zeros(dims, dtype=wp.float32, device=device)
         wp.launch(_sample_float, dim=dims, inputs=[volume.id], outputs=[out], device=device)
     else:
-        raise ValueError(f"{path} holds a {type_str!r} grid; read_nvdb reads 'float' and 'Vec3f' grids")
+        raise NvdbFileError(path, f"holds a {type_str!r} grid; read_nvdb reads 'float' and 'Vec3f' grids")
     return np.ascontiguousarray(out.numpy())
