@@ -1,5 +1,6 @@
 """The command line: every paper scene renders; errors are one line, exit 2, no files left."""
 
+import importlib
 import subprocess
 import sys
 from pathlib import Path
@@ -124,3 +125,199 @@ def test_view_renders_every_3d_scene(tmp_path):
         image = np.asarray(Image.open(tmp_path / f"{scene.stem}_view.png"))
         assert image.std() > 5, f"{scene.stem}: a blank view"
         assert (tmp_path / f"{scene.stem}_view.exr").is_file()
+
+
+# ----------------------------------------------------------------------------- hostile runs
+
+OK_SCENE = '[grid]\nshape = [8, 8]\n[[lights]]\nposition = [1.5, 1.5]\n'
+VIEW_SCENE = ('[grid]\nshape = [6, 6, 6]\n[[objects]]\nshape = "box"\nmin = [0, 0, 0]\nmax = [1, 6, 6]\n'
+              '[[lights]]\nposition = [4.5, 3.5, 3.5]\n[camera]\nposition = [5.5, -8, 3]\nsize = [16, 16]\n')
+
+
+def snapshot(folder: Path) -> dict:
+    """Every file in a folder with its bytes (temporary files included, so leftovers show)."""
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())} if folder.exists() else {}
+
+
+@pytest.fixture
+def rendered(tmp_path):
+    """``ok.toml`` rendered once into ``out/``: the earlier outputs a failing run must keep."""
+    scene = tmp_path / "ok.toml"
+    scene.write_text(OK_SCENE)
+    out = tmp_path / "out"
+    assert main(["render", str(scene), "-o", str(out), "--device", DEVICE]) == 0
+    before = snapshot(out)
+    assert set(before) == {"ok.exr", "ok.png"}
+    return scene, out, before
+
+
+def test_a_failed_render_keeps_the_earlier_outputs(rendered, monkeypatch, capsys):
+    import warp_mas.io.preview as preview
+
+    scene, out, before = rendered
+
+    def broken(*args, **kwargs):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(preview, "write_png", broken)  # fails after the EXR is complete
+    assert main(["render", str(scene), "-o", str(out), "--device", DEVICE]) == 2
+    assert "disk full" in capsys.readouterr().err
+    assert snapshot(out) == before
+
+
+def test_an_interrupt_while_writing_keeps_the_earlier_outputs(rendered, monkeypatch, capsys):
+    import warp_mas.io.exr as exr
+
+    scene, out, before = rendered
+    real = exr.write_exr
+
+    def interrupted(path, result, **kwargs):
+        real(path, result, **kwargs)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(exr, "write_exr", interrupted)
+    assert main(["render", str(scene), "-o", str(out), "--device", DEVICE]) == 130
+    assert snapshot(out) == before
+
+
+@pytest.mark.parametrize("argv, flag", [(["--exposure", "nan"], "--exposure"), (["--exposure", "inf"], "--exposure"),
+                                        (["--exposure", "1e308"], "--exposure"), (["--samples", "0"], "--samples"),
+                                        (["--method", "exact", "--samples", "-3"], "--samples")])
+def test_bad_flags_name_the_flag_and_change_nothing(rendered, argv, flag, capsys):
+    scene, out, before = rendered
+    with pytest.raises(SystemExit) as exit_:
+        main(["render", str(scene), "-o", str(out), *argv])
+    assert exit_.value.code == 2
+    assert flag in capsys.readouterr().err
+    assert snapshot(out) == before
+
+
+def never(*args, **kwargs):
+    raise AssertionError("propagated although the command could not succeed")
+
+
+def test_outdir_below_a_file_is_refused_before_propagating(tmp_path, monkeypatch, capsys):
+    propagate = importlib.import_module("warp_mas.propagate")  # the module, not the function of that name
+
+    scene = tmp_path / "ok.toml"
+    scene.write_text(OK_SCENE)
+    monkeypatch.setattr(propagate, "propagate", never)
+    assert main(["render", str(scene), "-o", str(scene / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "-o/--outdir" in err and "is a file" in err and len(err.strip().splitlines()) == 1
+
+
+def test_render_refuses_to_write_over_its_own_mask(tmp_path, monkeypatch, capsys):
+    from PIL import Image
+
+    propagate = importlib.import_module("warp_mas.propagate")  # the module, not the function of that name
+
+    pixels = np.full((16, 16), 255, np.uint8)
+    pixels[4:10, 4:10] = 0
+    Image.fromarray(pixels).save(tmp_path / "logo.png")
+    mask_bytes = (tmp_path / "logo.png").read_bytes()
+    (tmp_path / "logo.toml").write_text('[grid]\nshape = [16, 16]\n[[objects]]\nshape = "mask"\npath = "logo.png"\n'
+                                        '[[lights]]\nposition = [1.5, 1.5]\n')
+    monkeypatch.setattr(propagate, "propagate", never)
+    assert main(["render", str(tmp_path / "logo.toml"), "-o", str(tmp_path)]) == 2
+    assert "inputs" in capsys.readouterr().err
+    assert (tmp_path / "logo.png").read_bytes() == mask_bytes
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["logo.png", "logo.toml"]
+
+
+def test_view_failure_keeps_the_earlier_view(tmp_path, monkeypatch):
+    import warp_mas.io.preview as preview
+
+    scene = tmp_path / "box.toml"
+    scene.write_text(VIEW_SCENE)
+    out = tmp_path / "out"
+    assert main(["view", str(scene), "-o", str(out), "--device", DEVICE]) == 0
+    before = snapshot(out)
+    assert set(before) == {"box_view.exr", "box_view.png"}
+
+    def broken(*args, **kwargs):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(preview, "write_png", broken)
+    assert main(["view", str(scene), "-o", str(out), "--device", DEVICE]) == 2
+    assert snapshot(out) == before
+
+
+def test_animate_failure_keeps_the_earlier_frames(tmp_path, monkeypatch):
+    import warp_mas.io.preview as preview
+
+    scene = SCENES / "anim_sliding_glass.toml"
+    out = tmp_path / "out"
+    assert main(["animate", str(scene), "-o", str(out), "--device", DEVICE, "--frames", "2"]) == 0
+    before = snapshot(out)
+    assert len(before) == 3
+
+    def broken(*args, **kwargs):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(preview, "write_gif", broken)  # after every frame's EXR is written
+    assert main(["animate", str(scene), "-o", str(out), "--device", DEVICE, "--frames", "2"]) == 2
+    assert snapshot(out) == before
+
+
+def test_memory_errors_are_one_line(tmp_path, monkeypatch, capsys):
+    propagate = importlib.import_module("warp_mas.propagate")  # the module, not the function of that name
+
+    scene = tmp_path / "ok.toml"
+    scene.write_text(OK_SCENE)
+
+    def exhausted(*args, **kwargs):
+        raise MemoryError("Unable to allocate 31.3 GiB")
+
+    monkeypatch.setattr(propagate, "propagate", exhausted)
+    assert main(["render", str(scene), "-o", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "out of memory" in err[0] and "31.3 GiB" in err[0]
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_request_too_large_for_the_memory_is_refused_with_the_way_out(rendered, monkeypatch, capsys):
+    scene, out, before = rendered
+    monkeypatch.setenv("WARP_MAS_MEMORY_LIMIT", "4K")
+    assert main(["render", str(scene), "-o", str(out), "--device", DEVICE]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "needs about" in err[0] and "smaller grid" in err[0]
+    assert snapshot(out) == before
+
+
+def test_unavailable_device_lists_the_devices(tmp_path, capsys):
+    import warp as wp
+
+    if wp.is_cuda_available():
+        pytest.skip("a CUDA device is present")
+    scene = tmp_path / "ok.toml"
+    scene.write_text(OK_SCENE)
+    assert main(["render", str(scene), "-o", str(tmp_path / "out"), "--device", "cuda:0"]) == 2
+    err = capsys.readouterr().err
+    assert "--device 'cuda:0'" in err and "devices: cpu" in err
+    assert not (tmp_path / "out").exists()
+
+
+SIGTERM_DURING = """
+import importlib, os, signal, sys
+p = importlib.import_module("warp_mas.propagate")
+
+def terminated(*args, **kwargs):
+    os.kill(os.getpid(), signal.SIGTERM)
+    for _ in range(10**8):  # the handler runs at the next bytecode
+        pass
+    raise AssertionError("SIGTERM was not delivered")
+
+p.propagate = terminated
+from warp_mas.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_sigterm_cleans_up_and_exits_143(rendered):
+    scene, out, before = rendered
+    proc = subprocess.run([sys.executable, "-c", SIGTERM_DURING, "render", str(scene), "-o", str(out)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 143, proc.stderr
+    assert "terminated" in proc.stderr and "Traceback" not in proc.stderr
+    assert snapshot(out) == before  # no temporary file left, the earlier outputs as they were
