@@ -366,6 +366,27 @@ ERRORS = [
     ("negative frame", BASE_2D, None, "[[animation]]\nobject = 0\nkeyframes = [{frame = -1, offset = [0, 0]}]\n",
      "animation[0].keyframes[0].frame", -1, ValueError),
     ("name not a string", BASE_2D, "^", "name = 5\n", "name", 5, TypeError),
+    # hostile values (issue 10): each was an OverflowError, a NaN-to-int ValueError, or a late failure
+    ("disk radius 1e300", BASE_2D, "radius = 3", "radius = 1e300", "objects[0].radius", 1e300, ValueError),
+    ("disk centre 1e300", BASE_2D, "center = [10, 10]", "center = [1e300, 10]", "objects[0].center", [1e300, 10],
+     ValueError),
+    ("sphere radius 1e300", BASE_3D, None, '[[objects]]\nshape = "sphere"\ncenter = [4, 4, 4]\nradius = 1e300\n',
+     "objects[1].radius", 1e300, ValueError),
+    ("cylinder at +-1e300", BASE_3D, None,
+     '[[objects]]\nshape = "cylinder"\nstart = [-1e300, 4, 4]\nend = [1e300, 4, 4]\nradius = 2\n',
+     "objects[1].start", [-1e300, 4, 4], ValueError),
+    ("box at 1e300", BASE_3D, None, '[[objects]]\nshape = "box"\nmin = [0, 0, 0]\nmax = [1e300, 4, 4]\n',
+     "objects[1].max", [1e300, 4, 4], ValueError),
+    ("polygon at 1e300", BASE_2D, None, '[[objects]]\nshape = "polygon"\npoints = [[0, 0], [1e300, 1], [1, 5]]\n',
+     "objects[1].points[1]", [1e300, 1], ValueError),
+    ("offset 1e300", BASE_2D, None, "[[animation]]\nobject = 0\nkeyframes = [{frame = 0, offset = [1e300, 0]}]\n",
+     "animation[0].keyframes[0].offset", [1e300, 0], ValueError),
+    ("camera at 1e300", BASE_3D, None, "[camera]\nposition = [1e300, 2, 3]\n", "camera.position", [1e300, 2, 3],
+     ValueError),
+    ("rect edge 1e300", BASE_3D, None,
+     '[[lights]]\nkind = "rect"\ncenter = [8, 10, 12]\nu = [0, 1e300, 0]\nv = [0, 0, 1e300]\ncounts = [2, 2]\n',
+     "lights[1].u", [0, 1e300, 0], ValueError),
+    ("samples with the default method", BASE_2D, None, "[render]\nsamples = 4\n", "render.samples", 4, ValueError),
 ]
 
 
@@ -464,3 +485,101 @@ def test_frame_count_without_render_frames():
     scene = loads_scene(ANIMATED.replace("[render]\nframes = 30\n", ""), source="anim.toml")
     assert frame_count(scene) == 21 and scene.render["frames"] == 21
     assert frame_count(loads_scene(BASE_2D)) == 1
+
+
+def _bomb_png(path, side=20000):
+    """A valid ~100-byte PNG whose header claims ``side`` x ``side`` pixels."""
+    import struct
+    import zlib
+
+    def chunk(kind, data):
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+
+    header = struct.pack(">IIBBBBB", side, side, 8, 0, 0, 0, 0)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(b"\0" * 100))
+                     + chunk(b"IEND", b""))
+
+
+def _huge_npy(path, shape=(32768, 32768, 32768)):
+    """A .npy header that claims a huge float32 array, with no data after it."""
+    import struct
+
+    header = f"{{'descr': '<f4', 'fortran_order': False, 'shape': {shape}, }}"
+    header += " " * (118 - len(header)) + "\n"
+    path.write_bytes(b"\x93NUMPY\x01\x00" + struct.pack("<H", len(header)) + header.encode())
+
+
+HOSTILE_FILES = [
+    ("decompression-bomb PNG", "mask", "bomb.png", _bomb_png, ("400000000 pixels",)),
+    ("huge .npy header", "voxels", "huge.npy", _huge_npy, ("32768", "truncated")),
+    ("an image above the cell limit", "mask", "wide.png",
+     lambda p: Image.fromarray(np.zeros((40, 30), np.uint8)).save(p), ("(40, 30)", "limit of 1000 cells")),
+    ("a .npy above the cell limit", "voxels", "big.npy",
+     lambda p: np.save(p, np.zeros((10, 11, 12), bool)), ("(10, 11, 12)", "limit of 1000 cells")),
+]
+
+
+@pytest.mark.parametrize("case", HOSTILE_FILES, ids=[c[0] for c in HOSTILE_FILES])
+def test_hostile_data_files_are_one_scene_file_error(tmp_path, case, monkeypatch):
+    import warnings
+
+    import warp_mas.objects as objects
+
+    monkeypatch.setattr(objects, "MAX_MASK_CELLS", 1000)  # the limit is checked from the header
+    _, shape, name, make, words = case
+    make(tmp_path / name)
+    base = BASE_2D if shape == "mask" else BASE_3D
+    scene = write(tmp_path, base + f'\n[[objects]]\nshape = "{shape}"\npath = "{name}"\n', "hostile.toml")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(SceneFileError) as info:
+            load_scene(scene)
+    message = str(info.value)
+    assert "\n" not in message and str(scene) in message and "objects[1].path" in message and name in message
+    for word in words:
+        assert word in message
+
+
+def test_deep_toml_nesting_is_a_scene_file_error(tmp_path):
+    scene = write(tmp_path, "a = " + "[" * 500 + "]" * 500 + "\n", "deep.toml")
+    with pytest.raises(SceneFileError, match="deep.toml.*nested too deeply"):
+        load_scene(scene)
+
+
+def test_over_long_mask_path_is_a_scene_file_error(tmp_path):
+    scene = write(tmp_path, BASE_2D + '\n[[objects]]\nshape = "mask"\npath = "' + "a" * 300 + '.png"\n', "long.toml")
+    with pytest.raises(SceneFileError, match="objects\\[1\\]\\.path.*cannot look up"):
+        load_scene(scene)
+
+
+def test_hostile_values_raise_no_warnings():
+    import warnings
+
+    text = BASE_3D + '\n[[objects]]\nshape = "cylinder"\nstart = [-1e300, 4, 4]\nend = [1e300, 4, 4]\nradius = 2\n'
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(SceneFileError):
+            loads_scene(text)
+
+
+def test_samples_with_method_exact_still_load():
+    scene = loads_scene(BASE_2D + '\n[render]\nmethod = "exact"\nsamples = 4\n')
+    assert scene.render["samples"] == 4
+
+
+@pytest.mark.parametrize("tables, key, value", [
+    ('[[lights]]\nkind = "line"\nstart = [1.5, 1.5]\nend = [1.5, 40.5]\ncount = 30\n' * 2, "lights[2].count", 30),
+    ('[[lights]]\nkind = "line"\nstart = [1.5, 1.5]\nend = [1.5, 40.5]\ncount = 49\n'
+     '[[lights]]\nposition = [3.5, 3.5]\n', "lights[2].position", [3.5, 3.5]),
+    ('[[lights]]\nkind = "circle"\ncenter = [16, 16]\nradius = 4\ncount = 50\nfilled = true\n',
+     "lights[1].count", 50),
+])
+def test_the_light_limit_counts_every_group_together(tables, key, value, monkeypatch):
+    import warp_mas.scenefile as scenefile
+
+    monkeypatch.setattr(scenefile, "MAX_LIGHTS", 50)  # 65536 in files; small here to stay fast
+    with pytest.raises(SceneFileError) as info:
+        loads_scene(BASE_2D + "\n" + tables, source="many.toml")
+    assert info.value.key == key and repr(value) in str(info.value) and "all [[lights]] tables together" in str(info.value)
+    exactly = '[[lights]]\nkind = "line"\nstart = [1.5, 1.5]\nend = [1.5, 40.5]\ncount = 49\n'
+    assert len(loads_scene(BASE_2D + "\n" + exactly, source="ok.toml").lights) == 50  # the limit itself is fine
