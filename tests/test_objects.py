@@ -310,3 +310,62 @@ def test_objects_know_their_dimension():
     assert Box((0, 0), (1, 1)).ndim == 2 and Box((0, 0, 0), (1, 1, 1)).ndim == 3
     assert Disk((0, 0), 1).ndim == 2 and Polygon([(0, 0), (0, 1), (1, 0)]).ndim == 2
     assert Sphere((0, 0, 0), 1).ndim == 3 and Cylinder((0, 0, 0), (1, 0, 0), 1).ndim == 3
+
+
+# ----------------------------------------------------------------------------- hostile input
+
+
+def test_16_bit_masks_are_read_at_their_depth(tmp_path):
+    from PIL import Image
+
+    from warp_mas.objects import load_mask
+
+    raw = np.array([[0, 1000, 20000, 32767], [32769, 40000, 60000, 65535]], dtype=np.uint16)
+    Image.fromarray(raw).save(tmp_path / "m16.png")
+    with Image.open(tmp_path / "m16.png") as image:
+        assert image.mode.startswith("I")  # really a 16-bit file
+    expected = raw.astype(np.float64) / 65535.0 < 0.5  # dark (below half of 16-bit white) is inside
+    np.testing.assert_array_equal(load_mask(tmp_path / "m16.png"), expected)
+    np.testing.assert_array_equal(load_mask(tmp_path / "m16.png", threshold=0.3), raw / 65535.0 < 0.3)
+    np.testing.assert_array_equal(load_mask(tmp_path / "m16.png", invert=True), ~expected)
+
+
+def test_8_bit_masks_are_unchanged(tmp_path):
+    from PIL import Image
+
+    from warp_mas.objects import load_mask
+
+    raw = np.array([[0, 127, 128, 255]], dtype=np.uint8)
+    Image.fromarray(raw).save(tmp_path / "m8.png")
+    np.testing.assert_array_equal(load_mask(tmp_path / "m8.png"), raw / 255.0 < 0.5)
+
+
+@pytest.mark.parametrize("make", [
+    lambda: Disk(center=(4, 4), radius=1e300),
+    lambda: Disk(center=(1e300, 4), radius=2),
+    lambda: Sphere(center=(4, 4, 4), radius=1e300),
+    lambda: Cylinder(start=(-1e300, 4, 4), end=(1e300, 4, 4), radius=2),
+    lambda: Box(min=(0, 0), max=(1e300, 4)),
+    lambda: Polygon(points=[(0, 0), (1e300, 1), (1, 5)]),
+    lambda: Box(min=(0, 0), max=(2, 4)).translated((1e300, 0)),
+], ids=["disk radius", "disk centre", "sphere radius", "cylinder", "box", "polygon", "offset"])
+def test_coordinates_beyond_the_limit_are_value_errors(make):
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match=r"1e\+300"):
+            make()
+
+
+def test_shapes_at_the_coordinate_limit_rasterise_without_overflow():
+    import warnings
+
+    from warp_mas.objects import MAX_COORDINATE
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert Disk(center=(4, 4), radius=MAX_COORDINATE).mask((3, 3)).all()
+        far = Cylinder(start=(-MAX_COORDINATE, 1.5, 1.5), end=(MAX_COORDINATE, 1.5, 1.5), radius=1)
+        mask = far.mask((3, 3, 3))
+    assert mask[:, 1, 1].all() and not mask[:, 0, 0].any()

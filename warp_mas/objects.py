@@ -374,11 +374,13 @@ class Cylinder(_Shape):
 
     def _covers(self, centres):
         d = np.array(self.end) - np.array(self.start)
-        length2 = float(np.dot(d, d))
+        length = float(np.sqrt(np.dot(d, d)))
+        axis = d / length
         rel = [c - s for c, s in zip(centres, self.start)]
-        along = sum(r * dk for r, dk in zip(rel, d))            # (p - start) . d
-        dist2 = sum(r * r for r in rel) - along ** 2 / length2  # squared distance to the axis
-        return (along >= 0.0) & (along <= length2) & (dist2 <= self.radius ** 2)
+        along = sum(r * u for r, u in zip(rel, axis))                 # distance along the axis
+        dist2 = sum((r - along * u) ** 2 for r, u in zip(rel, axis))  # squared distance to the axis,
+        # from the perpendicular part itself (|p|^2 - along^2 cancels badly far from the start)
+        return (along >= 0.0) & (along <= length) & (dist2 <= self.radius ** 2)
 
     def _moved(self, offset):
         return replace(self, start=_shift(self.start, offset), end=_shift(self.end, offset))
