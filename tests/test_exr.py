@@ -262,3 +262,71 @@ def test_combined_only_results_write_without_layers(tmp_path):
     assert data.per_light is None
     with pytest.raises(ValueError, match="per_light"):
         wm.write_exr(tmp_path / "layers.exr", result, per_light=True)
+
+
+# ----------------------------------------------------------------------------- damaged files
+
+from warp_mas.io.exr import ExrFileError  # noqa: E402
+
+
+def _plain_exr(path, header_extra, shape=(4, 5)):
+    """A single-part RGB file with extra header attributes, written by the bindings directly."""
+    img = np.random.default_rng(3).random(shape + (3,)).astype(np.float32)
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    header.update(header_extra)
+    OpenEXR.File(header, {"RGB": img}).write(str(path))
+    return path
+
+
+def test_a_truncated_exr_names_the_file(tmp_path):
+    good = write_exr(tmp_path / "good.exr", make_result((6, 7)))
+    data = good.read_bytes()
+    for cut in (0, 10, len(data) // 2, len(data) - 5):
+        bad = tmp_path / f"cut{cut}.exr"
+        bad.write_bytes(data[:cut])
+        with pytest.raises(ExrFileError, match=f"cut{cut}.exr: .*(truncated|damaged)"):
+            read_exr(bad)
+
+
+def test_ndim_3_on_a_single_part_is_a_clear_error(tmp_path):
+    path = _plain_exr(tmp_path / "one.exr", {"warpmas_ndim": 3})
+    with pytest.raises(ExrFileError, match=r"one.exr: .*ndim = 3.*part 0.*not a slice"):
+        read_exr(path)
+
+
+@pytest.mark.parametrize("attribute, value, match", [
+    ("warpmas_light_positions", "[[1, 2], oops", "warpmas_light_positions is not valid JSON"),
+    ("warpmas_voxel_size", "{", "warpmas_voxel_size is not valid JSON"),
+    ("warpmas_light_colors", '"red"', "warpmas_light_colors must be a list"),
+    ("warpmas_light_positions", "[[1, 2, 3, 4, 5]]", "warpmas_light_positions must have 2 or 3 components"),
+    ("warpmas_light_intensities", '["a"]', "warpmas_light_intensities must be a list of numbers"),
+    ("warpmas_ndim", 7, "warpmas_ndim must be 2 or 3"),
+    ("warpmas_shape", np.array([9, 9], np.int32), r"metadata says shape \(9, 9\)"),
+])
+def test_bad_metadata_is_a_clear_error(tmp_path, attribute, value, match):
+    path = _plain_exr(tmp_path / "meta.exr", {attribute: value})
+    with pytest.raises(ExrFileError, match="meta.exr: .*" + match):
+        read_exr(path)
+
+
+def test_metadata_that_is_not_utf8_is_a_clear_error(tmp_path):
+    path = _plain_exr(tmp_path / "utf.exr", {"warpmas_name": "\u00c5ngstr\u00f6m"})
+    data = path.read_bytes()
+    assert data.count("\u00c5".encode()) == 1
+    path.write_bytes(data.replace("\u00c5".encode(), b"\xc3\x28"))  # an invalid UTF-8 sequence
+    with pytest.raises(ExrFileError, match="utf.exr: .*UnicodeDecodeError"):
+        read_exr(path)
+
+
+def test_a_header_claiming_a_huge_image_is_refused_before_reading_pixels(tmp_path):
+    import struct
+
+    path = _plain_exr(tmp_path / "wide.exr", {})
+    data = bytearray(path.read_bytes())
+    at = data.index(b"dataWindow\x00box2i\x00") + len(b"dataWindow\x00box2i\x00") + 4
+    x0, y0, x1, y1 = struct.unpack("<iiii", data[at:at + 16])
+    assert (x0, y0, x1, y1) == (0, 0, 4, 3)
+    data[at:at + 16] = struct.pack("<iiii", 0, 0, 2**30, 2**20)
+    path.write_bytes(bytes(data))
+    with pytest.raises(ExrFileError, match="wide.exr: .*(needs about|damaged)"):
+        read_exr(path)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import warp as wp
 
+import warp_mas as wm
 from warp_mas.io import read_nvdb, write_nvdb
 from warp_mas.io.nvdb import LUMINANCE_WEIGHTS
 from warp_mas.result import Result
@@ -101,3 +102,33 @@ def test_read_checks_shape(tmp_path):
     path = write_nvdb(tmp_path / "v.nvdb", make_result((2, 3, 4)), device=DEVICE)
     with pytest.raises(ValueError, match="shape"):
         read_nvdb(path, (2, 3), device=DEVICE)
+
+
+# ----------------------------------------------------------------------------- damaged files
+
+
+def _good_nvdb(tmp_path, codec="zip"):
+    grid = np.zeros((4, 5, 6, 3), np.float32)
+    result = wm.propagate(wm.Scene(grid, [wm.PointLight((1.5, 1.5, 1.5))]), device=DEVICE)
+    return wm.write_nvdb(tmp_path / f"good_{codec}.nvdb", result, codec=codec)
+
+
+@pytest.mark.parametrize("damage", ["empty", "header", "half", "magic", "zip data"])
+def test_damaged_nvdb_names_the_file(tmp_path, damage):
+    from warp_mas.io.nvdb import NvdbFileError
+
+    data = bytearray(_good_nvdb(tmp_path).read_bytes())
+    if damage == "empty":
+        data = data[:0]
+    elif damage == "header":
+        data = data[:12]
+    elif damage == "half":
+        data = data[: len(data) // 2]
+    elif damage == "magic":
+        data[0] ^= 0xFF
+    else:
+        data[len(data) - 40] ^= 0xFF  # inside the compressed grid
+    bad = tmp_path / "bad.nvdb"
+    bad.write_bytes(bytes(data))
+    with pytest.raises(NvdbFileError, match="bad.nvdb: "):
+        wm.read_nvdb(bad, (4, 5, 6), device=DEVICE)
