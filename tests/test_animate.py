@@ -163,3 +163,39 @@ def test_format_frame():
                          "changed_cells": 17, "seconds": 0.0123, "exr": "out/a_0003.exr"})
     assert line == ("frame    3: incremental        work        1,234 (  5.0% of full), 17 cells changed, 0.012 s"
                     " -> out/a_0003.exr")
+
+
+def test_a_failed_animation_keeps_earlier_frames(tmp_path, monkeypatch):
+    import warp_mas.io.preview as preview
+
+    scene = loads_scene(SCENE_2D)
+    out = tmp_path / "o"
+    animate(scene, out, device=DEVICE, frames=2)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert len(before) == 3
+
+    def broken(*args, **kwargs):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(preview, "write_gif", broken)
+    with pytest.raises(OSError, match="disk full"):
+        animate(scene, out, device=DEVICE, frames=3)  # frames 0-2 written to temporaries, then the GIF fails
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_animate_refuses_to_write_over_an_input(tmp_path):
+    scene = loads_scene(SCENE_2D)
+    (tmp_path / "rolling.gif").write_bytes(b"my input")
+    with pytest.raises(ValueError, match="inputs"):
+        animate(scene, tmp_path, device=DEVICE, frames=1, inputs=[tmp_path / "rolling.gif"])
+    assert (tmp_path / "rolling.gif").read_bytes() == b"my input"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rolling.gif"]
+
+
+def test_animate_checks_fps_and_exposure_before_the_first_frame(tmp_path):
+    scene = loads_scene(SCENE_2D)
+    with pytest.raises(ValueError, match="fps"):
+        animate(scene, tmp_path / "a", device=DEVICE, fps=0)
+    with pytest.raises(ValueError, match="exposure"):
+        animate(scene, tmp_path / "a", device=DEVICE, exposure=1e308)
+    assert not (tmp_path / "a").exists()
