@@ -199,3 +199,16 @@ def test_animate_checks_fps_and_exposure_before_the_first_frame(tmp_path):
     with pytest.raises(ValueError, match="exposure"):
         animate(scene, tmp_path / "a", device=DEVICE, exposure=1e308)
     assert not (tmp_path / "a").exists()
+
+
+def test_a_gif_too_large_for_the_memory_is_refused_before_the_first_frame(tmp_path, monkeypatch):
+    import warp_mas.memory as memory
+
+    monkeypatch.setattr(memory, "_host_available", lambda: 2**50)
+    monkeypatch.setenv("WARP_MAS_MEMORY_LIMIT", "1M")  # a 512x512 preview is 0.75 MiB a frame
+    scene = loads_scene(SCENE_2D)
+    with pytest.raises(memory.InsufficientMemoryError, match="GIF preview of 2 frames.*preview='png'"):
+        animate(scene, tmp_path / "a", device=DEVICE, frames=2)
+    assert not (tmp_path / "a").exists()
+    records = animate(scene, tmp_path / "a", device=DEVICE, frames=2, preview="png")
+    assert len(records) == 2

@@ -80,6 +80,28 @@ def _preview_image(shading: np.ndarray, slice_axis: int, exposure: float, view=N
     return upscale_nearest(picture, factor) if factor > 1 else picture
 
 
+def _preview_shape(scene, camera, slice_axis: int) -> tuple[int, int]:
+    """Height and width of a preview picture, as :func:`_preview_image` makes it."""
+    if camera is not None:
+        h, w = camera.size
+    elif scene.ndim == 2:
+        h, w = scene.shape
+    else:
+        h, w = (n for axis, n in enumerate(scene.shape) if axis != slice_axis)
+    factor = max(1, PREVIEW_SIZE // max(h, w))
+    return h * factor, w * factor
+
+
+def _check_gif_memory(scene, n_frames: int, camera, slice_axis: int) -> None:
+    """The GIF keeps every frame's picture until the end: refuse what cannot fit, up front."""
+    from .memory import require
+
+    h, w = _preview_shape(scene, camera, slice_axis)
+    # the uint8 RGB pictures, plus Pillow's RGB and palette copies while it encodes
+    require(n_frames * h * w * 3 * 3, f"a GIF preview of {n_frames} frames of {w}x{h} pixels",
+            "pass preview='png' (one file per frame, nothing kept) or render fewer frames")
+
+
 def format_frame(record: dict) -> str:
     """One line about a frame record of :func:`animate`."""
     kind = "full" if record["full"] else "incremental"
@@ -199,6 +221,8 @@ def animate(scene, outdir, *, method: str | None = None, combine: str | None = N
         from .render import Camera
 
         camera = Camera.from_scene(scene)
+    if preview == "gif":
+        _check_gif_memory(scene, len(chosen), camera, slice_axis)
     from .io.outputs import Outputs
 
     outputs = Outputs(outdir, inputs=input_paths(scene, source) + [Path(p) for p in inputs])

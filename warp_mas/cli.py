@@ -209,8 +209,10 @@ def cmd_view(args) -> None:
     method, combine, samples = _settings(args, scene)
     device = _check_device(args.device)
     from .render import Camera, render_view
+    from .render.view import check_view_memory
 
     camera = Camera.from_scene(scene)
+    check_view_memory(camera, device)  # before propagating, not after
     stem = Path(args.scene).stem
     outputs, (exr_temp, png_temp) = _outputs(args, scene, [f"{stem}_view.exr", f"{stem}_view.png"])
     with outputs:
@@ -298,8 +300,10 @@ def main(argv=None) -> int:
         from .quiet import quiet_warp
 
         quiet_warp()
-        if not Path(args.scene).is_file():
+        if not Path(args.scene).exists():
             raise CommandError(f"scene file {args.scene!r} does not exist")
+        if not Path(args.scene).is_file():
+            raise CommandError(f"scene file {args.scene!r} is not a file")
         args.func(args)
     except (CommandError, ValueError, TypeError, OSError) as exc:
         print(f"warp-mas: error: {exc}", file=sys.stderr)

@@ -96,7 +96,11 @@ def _device_available(device) -> int | None:
         return None
     import warp as wp
 
-    dev = wp.get_device(device)
+    try:
+        dev = wp.get_device(device)
+    except (ValueError, RuntimeError):
+        available = ", ".join(str(d) for d in wp.get_devices())
+        raise ValueError(f"device {device!r} is not available on this machine; devices: {available}") from None
     if dev.is_cpu:
         return None
     return int(dev.free_memory)

@@ -483,28 +483,35 @@ def _read_image(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
     """Luminance in ``[0, 1]`` at the image's own depth (8 or 16 bits) and alpha (or None).
 
     The size in the header is checked before any pixel is decoded (a small file may claim a
-    huge image)."""
+    huge image); whatever Pillow raises on a damaged file becomes a ValueError naming it."""
+    import struct
     import warnings
 
-    from PIL import Image, UnidentifiedImageError
+    from PIL import Image
 
+    size = None
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", Image.DecompressionBombWarning)
             with Image.open(path) as image:
                 width, height = image.size
                 if width * height > MAX_MASK_CELLS:
-                    raise _too_many_cells(path, "an image", (height, width))
-                image.load()
-                if image.mode in _DEEP_MODES:
-                    white = _DEEP_MODES[image.mode]
-                    luminance = np.clip(np.asarray(image, dtype=np.float32) / np.float32(white), 0.0, 1.0)
+                    size = (height, width)
                 else:
-                    luminance = np.asarray(image.convert("L"), dtype=np.float32) / 255.0
-                has_alpha = "A" in image.getbands() or "transparency" in image.info
-                alpha = np.asarray(image.convert("RGBA"), dtype=np.float32)[..., 3] / 255.0 if has_alpha else None
-    except (OSError, UnidentifiedImageError, Image.DecompressionBombError, SyntaxError, EOFError) as exc:
+                    image.load()
+                    if image.mode in _DEEP_MODES:
+                        white = _DEEP_MODES[image.mode]
+                        luminance = np.clip(np.asarray(image, dtype=np.float32) / np.float32(white), 0.0, 1.0)
+                    else:
+                        luminance = np.asarray(image.convert("L"), dtype=np.float32) / 255.0
+                    has_alpha = "A" in image.getbands() or "transparency" in image.info
+                    alpha = (np.asarray(image.convert("RGBA"), dtype=np.float32)[..., 3] / 255.0
+                             if has_alpha else None)
+    except (OSError, ValueError, SyntaxError, EOFError, IndexError, TypeError, KeyError, ZeroDivisionError,
+            struct.error, Image.DecompressionBombError) as exc:  # Pillow on damaged or hostile files
         raise ValueError(f"cannot read mask image {str(path)!r}: {exc}") from None
+    if size is not None:
+        raise _too_many_cells(path, "an image", size)
     return luminance, alpha
 
 

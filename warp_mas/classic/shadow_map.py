@@ -110,7 +110,13 @@ def depth_map(occluders: np.ndarray, light_position, resolution: int = 256) -> n
     first = np.where(inside, 0, first)
     count = np.where(inside, resolution, np.minimum(count, resolution))
     # Scatter (bin, depth) pairs and keep the smallest depth per bin.
-    offsets = np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count)
+    pairs = int(count.sum())
+    from ..memory import require
+
+    # int64/float64 per pair: offsets, bins, depths, the sort order and the sorted copies
+    require(pairs * 8 * 8, f"a shadow map of resolution = {resolution} ({pairs} bin-cell pairs)",
+            "use a smaller resolution (compare --resolution)", host=True)
+    offsets = np.arange(pairs) - np.repeat(np.cumsum(count) - count, count)
     bins = np.mod(np.repeat(first, count) + offsets, resolution)
     depths = np.repeat(dist, count)
     order = np.lexsort((depths, bins))

@@ -324,7 +324,8 @@ def _check_threshold(opaque_threshold) -> float:
 BYTES_PER_PIXEL = 2 * 3 * 4
 
 
-def _check_image_memory(camera: Camera, device) -> None:
+def check_view_memory(camera: Camera, device=None) -> None:
+    """Refuse a view whose image cannot fit in the memory available (before any work)."""
     from ..memory import require
 
     h, w = camera.size
@@ -388,7 +389,7 @@ class ViewRenderer:
         camera = _check_camera(self.scene, camera)
         _check_options(exposure, ambient, albedo)
         _background(background)
-        _check_image_memory(camera, self.device)
+        check_view_memory(camera, self.device)
         image = wp.empty(camera.size, dtype=wp.vec3, device=self.device)
         self.launch(camera, image, background=background, exposure=exposure, ambient=ambient, albedo=albedo)
         return image.numpy()
@@ -451,6 +452,6 @@ def render_view(
     _check_options(exposure, ambient, albedo)
     _check_threshold(opaque_threshold)
     _background(background)
-    _check_image_memory(camera, device)
+    check_view_memory(camera, device)
     renderer = ViewRenderer(scene, result, opaque_threshold=opaque_threshold, device=device)
     return renderer.render(camera, background=background, exposure=exposure, ambient=ambient, albedo=albedo)
