@@ -275,3 +275,36 @@ def test_damaged_nvdb_reads_or_raises_nvdb_file_error(good_files, name, data):
         assert str(path) in str(exc)
         return
     assert out.dtype == np.float32 and out.shape[:3] == (3, 5, 6)
+
+
+@pytest.fixture(scope="module")
+def good_masks(tmp_path_factory):
+    from PIL import Image
+
+    folder = tmp_path_factory.mktemp("masks")
+    rng = np.random.default_rng(5)
+    Image.fromarray((rng.random((9, 7)) * 255).astype(np.uint8)).save(folder / "m8.png")
+    Image.fromarray((rng.random((9, 7)) * 65535).astype(np.uint16)).save(folder / "m16.png")
+    Image.fromarray((rng.random((9, 7, 4)) * 255).astype(np.uint8)).save(folder / "rgba.png")
+    np.save(folder / "v.npy", rng.random((4, 5, 6)) < 0.5)
+    np.save(folder / "d.npy", rng.random((4, 5, 6)).astype(np.float32))
+    return {p.name: p.read_bytes() for p in folder.iterdir()}, folder
+
+
+@FUZZ
+@given(st.sampled_from(["m8.png", "m16.png", "rgba.png", "v.npy", "d.npy"]), st.data())
+def test_damaged_mask_files_load_or_raise_a_value_error_naming_them(good_masks, name, data):
+    from warp_mas.objects import load_mask
+
+    blobs, folder = good_masks
+    path = folder / f"damaged_{name}"
+    path.write_bytes(_damage(blobs[name], data.draw))
+    ndim = 2 if name.endswith(".png") else 3
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        try:
+            mask = load_mask(path, ndim=ndim)
+        except ValueError as exc:
+            assert str(path) in str(exc) and "\n" not in str(exc)
+            return
+    assert mask.ndim == ndim and (mask.dtype == bool or (mask.dtype == np.float32 and 0 <= mask.min() <= mask.max() <= 1))

@@ -463,7 +463,8 @@ def _read_npy(path: Path) -> np.ndarray:
     is read; pickled object arrays are refused."""
     try:
         mapped = np.load(path, mmap_mode="r", allow_pickle=False)
-    except (OSError, ValueError, EOFError, SyntaxError, TypeError, OverflowError) as exc:
+    except Exception as exc:  # noqa: BLE001 - numpy's header parser raises ValueError, SyntaxError,
+        # tokenize.TokenError, TypeError, ... on damaged headers: all mean the file cannot be read
         raise ValueError(f"cannot read mask file {str(path)!r}: {_npy_problem(path) or exc}") from None
     if not isinstance(mapped, np.ndarray):  # pragma: no cover - np.load of a .npy gives an array
         raise ValueError(f"cannot read mask file {str(path)!r}: not a single array")
