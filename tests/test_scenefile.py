@@ -583,3 +583,13 @@ def test_the_light_limit_counts_every_group_together(tables, key, value, monkeyp
     assert info.value.key == key and repr(value) in str(info.value) and "all [[lights]] tables together" in str(info.value)
     exactly = '[[lights]]\nkind = "line"\nstart = [1.5, 1.5]\nend = [1.5, 40.5]\ncount = 49\n'
     assert len(loads_scene(BASE_2D + "\n" + exactly, source="ok.toml").lights) == 50  # the limit itself is fine
+
+
+def test_a_grid_too_large_for_the_memory_is_a_scene_file_error(monkeypatch):
+    import warp_mas.memory as memory
+
+    monkeypatch.setattr(memory, "_host_available", lambda: 2**50)
+    monkeypatch.setenv("WARP_MAS_MEMORY_LIMIT", "1M")
+    with pytest.raises(SceneFileError) as info:
+        loads_scene("[grid]\nshape = [512, 512, 512]\n[[lights]]\nposition = [1.5, 1.5, 1.5]\n", source="big.toml")
+    assert info.value.key == "grid.shape" and "needs about 3.4 GiB" in str(info.value)

@@ -53,6 +53,10 @@ MAX_CELLS = 2 ** 27
 MAX_SAMPLES = 4096
 MAX_FRAMES = 100_000
 MAX_IMAGE_SIDE = 16384
+#: Host bytes per cell while a scene file loads: the rasterised float32 RGB grid, and the
+#: Scene's validated copy with its temporaries (``warp_mas.scene``).
+BYTES_PER_LOADED_CELL = 3 * 4 + 3 * 5
+
 #: Most point lights a scene file may hold, all [[lights]] tables and groups together.
 MAX_LIGHTS = light_groups.MAX_COUNT
 
@@ -287,6 +291,12 @@ def _parse_grid(r: _Reader, data: Mapping):
         r.fail("grid.shape", shape, "every component must be >= 1")
     if math.prod(shape) > MAX_CELLS:
         r.fail("grid.shape", shape, f"has {math.prod(shape)} cells, more than the limit of {MAX_CELLS}")
+    from .memory import InsufficientMemoryError, require
+
+    try:  # the rasterised grid (float32 RGB) and the Scene's validated copy of it
+        require(math.prod(shape) * BYTES_PER_LOADED_CELL, "the grid", "use a smaller grid.shape", host=True)
+    except InsufficientMemoryError as exc:
+        r.fail("grid.shape", shape, str(exc))
     shape = tuple(shape)
     voxel_size = r.number(grid.get("voxel_size", 1.0), "grid.voxel_size", minimum=0.0, open_min=True)
     origin = r.vector(grid["origin"], "grid.origin", len(shape)) if "origin" in grid else (0.0,) * len(shape)
