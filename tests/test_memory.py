@@ -135,3 +135,16 @@ def test_lights_none_and_a_bad_progress_are_refused_up_front():
     scene = wm.Scene(np.zeros((4, 4, 3), np.float32), [wm.PointLight((1.5, 1.5))])
     with pytest.raises(TypeError, match="progress.*5"):
         wm.propagate(scene, device=DEVICE, progress=5)
+
+
+def test_on_a_gpu_the_results_copied_to_the_host_are_checked_too(monkeypatch):
+    import warp_mas.memory as memory
+    from warp_mas.propagate import check_memory
+
+    monkeypatch.delenv("WARP_MAS_MEMORY_LIMIT", raising=False)
+    monkeypatch.setattr(memory, "_device_available", lambda device: 2**40)  # a device with 1 TiB free
+    monkeypatch.setattr(memory, "_host_available", lambda: 10 * 2**20)     # a host with 10 MiB
+    scene = scene_with_lights(4)
+    with pytest.raises(InsufficientMemoryError, match="results, copied to the host.*on the host"):
+        check_memory(scene, per_light=True, device="cuda:0")
+    assert check_memory(scene, per_light=False, device="cuda:0") > 0  # only the combined shading comes back

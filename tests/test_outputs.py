@@ -81,3 +81,16 @@ def test_an_existing_folder_as_output_name_is_refused(tmp_path):
     (tmp_path / "x.png").mkdir()
     with pytest.raises(OutputPathError, match="folder"):
         Outputs(tmp_path).path("x.png")
+
+
+def test_long_names_keep_their_temporaries_within_the_name_limit(tmp_path):
+    from warp_mas.io.atomic import atomic_path
+
+    name = "s" * 240 + ".exr"  # 244 characters: fits the usual 255-byte limit
+    outputs = Outputs(tmp_path)
+    temp = outputs.path(name)
+    with outputs:
+        with atomic_path(temp) as inner:  # a writer's own temporary next to ours
+            assert len(inner.name) < 255
+            inner.write_bytes(b"data")
+    assert (tmp_path / name).read_bytes() == b"data" and leftovers(tmp_path) == []

@@ -19,7 +19,7 @@ import math
 import os
 import sys
 
-__all__ = ["InsufficientMemoryError", "available_bytes", "require", "format_bytes", "ENV_LIMIT",
+__all__ = ["InsufficientMemoryError", "available_bytes", "device_is_cpu", "require", "format_bytes", "ENV_LIMIT",
            "propagation_bytes", "BYTES_PER_CELL_LIGHT", "BYTES_PER_CELL"]
 
 #: Environment variable that caps the memory warp-mas plans to use.
@@ -111,6 +111,11 @@ def _capped(found: int | None) -> int | None:
     if limit is not None:
         return limit if found is None else min(found, limit)
     return found
+
+
+def device_is_cpu(device=None) -> bool:
+    """Whether ``device`` (default: Warp's default) allocates in host memory."""
+    return _device_available(device) is None
 
 
 def available_bytes(device=None) -> int | None:

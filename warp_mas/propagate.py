@@ -211,7 +211,7 @@ def propagate_combined(dscene: DeviceScene, method: str, combine: str, samples: 
 def check_memory(scene: Scene, per_light: bool, device=None) -> int:
     """Refuse, before allocating, a propagation estimated not to fit in the memory available
     (``warp_mas.memory``); returns the estimate in bytes."""
-    from .memory import propagation_bytes, require
+    from .memory import device_is_cpu, propagation_bytes, require
 
     n_cells, n_lights = int(np.prod(scene.shape)), len(scene.lights)
     grid = "x".join(map(str, scene.shape))
@@ -222,7 +222,11 @@ def check_memory(scene: Scene, per_light: bool, device=None) -> int:
     else:
         what = f"propagate with per_light=False on a {grid} grid"
         remedy = "use a smaller grid"
-    return require(propagation_bytes(n_cells, n_lights, per_light, BATCH_BYTES), what, remedy, device=device)
+    needed = require(propagation_bytes(n_cells, n_lights, per_light, BATCH_BYTES), what, remedy, device=device)
+    if not device_is_cpu(device):  # the results are copied back to host memory as well
+        lights = n_lights if per_light else 0
+        require((lights + 1) * n_cells * 3 * 4, what + " (its results, copied to the host)", remedy, host=True)
+    return needed
 
 
 def propagate(scene: Scene, method: str | None = None, combine: str | None = None, *, samples: int | None = None,

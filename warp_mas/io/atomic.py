@@ -16,6 +16,9 @@ from typing import IO, Iterator
 #: Marker in the names of temporary files, so that a stray one is easy to recognise.
 TEMP_MARKER = ".tmp-"
 
+#: Longest part of the target's name kept in a temporary file's name.
+TEMP_NAME_CHARS = 96
+
 
 def as_path(path, argument: str = "path") -> Path:
     """Return ``path`` as a :class:`~pathlib.Path`, or raise ``TypeError`` naming the argument."""
@@ -32,9 +35,13 @@ def _create_temp(target: Path) -> Path:
 
     The name keeps the target's suffix (some writers pick a format from it) and starts with a
     dot. The file is created with mode ``0o666`` filtered by the process umask, as ``open`` would.
+    Long names are shortened (to ``TEMP_NAME_CHARS``), so that a temporary name, and the
+    temporary name of a temporary file, stay within the file system's limit when the target's
+    name does.
     """
+    stem = target.name if len(target.name) <= TEMP_NAME_CHARS else target.name[:TEMP_NAME_CHARS]
     for _ in range(100):
-        temp = target.with_name(f".{target.name}{TEMP_MARKER}{secrets.token_hex(4)}{target.suffix}")
+        temp = target.with_name(f".{stem}{TEMP_MARKER}{secrets.token_hex(4)}{target.suffix}")
         try:
             fd = os.open(temp, os.O_CREAT | os.O_EXCL | os.O_WRONLY | getattr(os, "O_BINARY", 0), 0o666)
         except FileExistsError:
