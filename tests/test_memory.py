@@ -148,3 +148,9 @@ def test_on_a_gpu_the_results_copied_to_the_host_are_checked_too(monkeypatch):
     with pytest.raises(InsufficientMemoryError, match="results, copied to the host.*on the host"):
         check_memory(scene, per_light=True, device="cuda:0")
     assert check_memory(scene, per_light=False, device="cuda:0") > 0  # only the combined shading comes back
+
+
+def test_the_incremental_propagator_checks_before_allocating(limit):
+    limit("64M")
+    with pytest.raises(InsufficientMemoryError, match="Propagator: 4000 light.*fewer lights"):
+        wm.Propagator(scene_with_lights(4000), device=DEVICE)

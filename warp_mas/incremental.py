@@ -91,7 +91,8 @@ from .blackboard import Blackboard
 from .device_scene import DeviceScene, extinction_of, transmission_of
 from .kernels import affected as ka
 from .kernels.exact import BRICK_SIZE, brick_count
-from .propagate import cast_bresenham, cast_exact, exact_work, make_result, resolve_settings, shade
+from .propagate import (cast_bresenham, cast_exact, check_memory, exact_work, make_result, resolve_settings,
+                        shade)
 from .result import Result
 from .scene import Scene, validate_absorption
 
@@ -333,6 +334,7 @@ class Propagator:
         self.fused = fused
         self.method, self.combine, self.samples = method, combine, samples
         self._cap_arg = _check_cap(memory_cap_bytes)
+        check_memory(scene, True, device, caller="Propagator")  # every light's blackboard and shading stay on the device
         self._scene = scene
         self._dscene = DeviceScene(scene, device)
         ds = self._dscene

@@ -208,20 +208,24 @@ def propagate_combined(dscene: DeviceScene, method: str, combine: str, samples: 
     return total, work
 
 
-def check_memory(scene: Scene, per_light: bool, device=None) -> int:
+def check_memory(scene: Scene, per_light: bool, device=None, caller: str = "propagate") -> int:
     """Refuse, before allocating, a propagation estimated not to fit in the memory available
-    (``warp_mas.memory``); returns the estimate in bytes."""
+    (``warp_mas.memory``); returns the estimate in bytes. ``caller`` names what asks, in the
+    message: ``"propagate"`` (whose way out may be ``per_light=False``) or another name."""
     from .memory import device_is_cpu, propagation_bytes, require
 
     n_cells, n_lights = int(np.prod(scene.shape)), len(scene.lights)
     grid = "x".join(map(str, scene.shape))
-    if per_light:
+    if not per_light:
+        what = f"{caller} with per_light=False on a {grid} grid"
+        remedy = "use a smaller grid"
+    elif caller == "propagate":
         what = f"propagate with per_light=True: {n_lights} light(s) on a {grid} grid"
         remedy = ("pass per_light=False (lights in batches, only the combined shading kept) or use fewer lights"
                   if n_lights > 1 else "use a smaller grid")
     else:
-        what = f"propagate with per_light=False on a {grid} grid"
-        remedy = "use a smaller grid"
+        what = f"{caller}: {n_lights} light(s) on a {grid} grid, each light's data kept"
+        remedy = "use fewer lights or a smaller grid (propagate(..., per_light=False) keeps only the combined shading)"
     needed = require(propagation_bytes(n_cells, n_lights, per_light, BATCH_BYTES), what, remedy, device=device)
     if not device_is_cpu(device):  # the results are copied back to host memory as well
         lights = n_lights if per_light else 0
