@@ -281,7 +281,7 @@ def test_a_request_too_large_for_the_memory_is_refused_with_the_way_out(rendered
     monkeypatch.setenv("WARP_MAS_MEMORY_LIMIT", "4K")
     assert main(["render", str(scene), "-o", str(out), "--device", DEVICE]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "needs about" in err[0] and "smaller grid" in err[0]
+    assert len(err) == 1 and "warp-mas render" in err[0] and "needs about" in err[0] and "fewer lights or a smaller grid" in err[0]
     assert snapshot(out) == before
 
 

@@ -96,6 +96,13 @@ def _check_device(name):
         raise CommandError(f"--device {name!r} is not available on this machine; devices: {available}") from None
 
 
+def _check_memory(scene, device, command: str) -> None:
+    """The propagation's memory, estimated before any work (every light's layer is kept)."""
+    from .propagate import check_memory
+
+    check_memory(scene, True, device, caller=f"warp-mas {command}")
+
+
 def _load(args):
     from .scenefile import load_scene
 
@@ -129,6 +136,7 @@ def cmd_render(args) -> None:
     scene = _load(args)
     method, combine, samples = _settings(args, scene)
     device = _check_device(args.device)
+    _check_memory(scene, device, "render")
     stem = Path(args.scene).stem
     outputs, (exr_temp, png_temp) = _outputs(args, scene, [f"{stem}.exr", f"{stem}.png"])
     with outputs:
@@ -160,6 +168,7 @@ def cmd_compare(args) -> None:
     if args.resolution < 1:
         raise CommandError(f"--resolution must be >= 1, got {args.resolution}")
     device = _check_device(args.device)
+    _check_memory(scene, device, "compare")
     stem = Path(args.scene).stem
     outputs, (png_temp,) = _outputs(args, scene, [f"{stem}_compare.png"])
     with outputs:
@@ -213,6 +222,7 @@ def cmd_view(args) -> None:
 
     camera = Camera.from_scene(scene)
     check_view_memory(camera, device)  # before propagating, not after
+    _check_memory(scene, device, "view")
     stem = Path(args.scene).stem
     outputs, (exr_temp, png_temp) = _outputs(args, scene, [f"{stem}_view.exr", f"{stem}_view.png"])
     with outputs:
