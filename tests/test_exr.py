@@ -318,15 +318,19 @@ def test_metadata_that_is_not_utf8_is_a_clear_error(tmp_path):
         read_exr(path)
 
 
-def test_a_header_claiming_a_huge_image_is_refused_before_reading_pixels(tmp_path):
+def test_a_header_claiming_a_huge_image_is_refused_before_reading_pixels(tmp_path, monkeypatch):
     import struct
+
+    import warp_mas.memory as memory
 
     path = _plain_exr(tmp_path / "wide.exr", {})
     data = bytearray(path.read_bytes())
     at = data.index(b"dataWindow\x00box2i\x00") + len(b"dataWindow\x00box2i\x00") + 4
     x0, y0, x1, y1 = struct.unpack("<iiii", data[at:at + 16])
     assert (x0, y0, x1, y1) == (0, 0, 4, 3)
-    data[at:at + 16] = struct.pack("<iiii", 0, 0, 2**30, 2**20)
+    data[at:at + 16] = struct.pack("<iiii", 0, 0, 2**16 - 1, 3)  # 65536 x 4 pixels in a file of 1 KB
     path.write_bytes(bytes(data))
-    with pytest.raises(ExrFileError, match="wide.exr: .*(needs about|damaged)"):
+    monkeypatch.setattr(memory, "_host_available", lambda: 2**50)
+    monkeypatch.setenv("WARP_MAS_MEMORY_LIMIT", "1M")  # less than the 6 MiB the header claims
+    with pytest.raises(ExrFileError, match="wide.exr: reading the pixels its header declares needs about 6.0 MiB"):
         read_exr(path)

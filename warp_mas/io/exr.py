@@ -492,7 +492,7 @@ def _check_pixel_memory(path) -> None:
         raise ExrFileError(path, f"not a readable OpenEXR file (truncated or damaged?): "
                                  f"{type(exc).__name__}: {_short(exc)}") from None
     try:
-        require(needed, "its header claims pixels that", "the file is damaged, or too large for this machine",
+        require(needed, "reading the pixels its header declares", "the file is damaged, or too large for this machine",
                 host=True)
     except InsufficientMemoryError as exc:
         raise ExrFileError(path, str(exc)) from None
