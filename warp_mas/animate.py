@@ -11,8 +11,11 @@ the blackboard from frame to frame and recomputes only what each move can affect
   the middle slice across ``slice_axis`` with ``view="slice"``), enlarged to at least 512 pixels; or one
   ``<stem>_0000.png``... per frame with ``preview="png"``;
 
-and returns one record per frame: the work done and the time taken. If anything fails, the
-files it wrote (and the folder, if it created it) are removed again.
+and returns one record per frame: the work done and the time taken. Every output is reserved
+before the first frame (``warp_mas.io.outputs``), written to a temporary file and renamed into
+place only after the last frame: if anything fails or is interrupted, only those temporary
+files (and the folders it created) are removed, and files from earlier runs stay as they were.
+An output that is one of the run's inputs (the scene file, a mask or voxel file) is refused.
 """
 
 from __future__ import annotations
@@ -90,6 +93,28 @@ def _preview_image(scene, shading: np.ndarray, slice_axis: int, look: dict, view
     return upscale_nearest(picture, factor) if factor > 1 else picture
 
 
+def _preview_shape(scene, camera, slice_axis: int) -> tuple[int, int]:
+    """Height and width of a preview picture, as :func:`_preview_image` makes it."""
+    if camera is not None:
+        h, w = camera.size
+    elif scene.ndim == 2:
+        h, w = scene.shape
+    else:
+        h, w = (n for axis, n in enumerate(scene.shape) if axis != slice_axis)
+    factor = max(1, PREVIEW_SIZE // max(h, w))
+    return h * factor, w * factor
+
+
+def _check_gif_memory(scene, n_frames: int, camera, slice_axis: int) -> None:
+    """The GIF keeps every frame's picture until the end: refuse what cannot fit, up front."""
+    from .memory import require
+
+    h, w = _preview_shape(scene, camera, slice_axis)
+    # the uint8 RGB pictures, plus Pillow's RGB and palette copies while it encodes
+    require(n_frames * h * w * 3 * 3, f"a GIF preview of {n_frames} frames of {w}x{h} pixels",
+            "pass preview='png' (one file per frame, nothing kept) or render fewer frames")
+
+
 def format_frame(record: dict) -> str:
     """One line about a frame record of :func:`animate`."""
     kind = "full" if record["full"] else "incremental"
@@ -162,22 +187,30 @@ def frame_record(frame: int, stats: dict, full_work, start: float, exr_path) -> 
     }
 
 
-def write_frame(outdir: Path, stem: str, frame: int, result, image, *, write_exr: bool, preview, written: list):
-    """Write a frame's ``<stem>_NNNN.exr`` and (``preview="png"``) ``<stem>_NNNN.png``, each
-    path added to ``written`` before it is written. Returns the EXR path or None."""
+def reserve_outputs(outputs, stem: str, frames: list[int], *, write_exr: bool, preview) -> dict:
+    """Reserve every file of a run in ``outputs`` (a :class:`~warp_mas.io.outputs.Outputs`)
+    before its first frame: ``{"exr": {frame: temp}, "png": {frame: temp}, "gif": temp or None}``.
+    An output that is one of the run's inputs, or a folder that cannot be written, is refused
+    here, before any work."""
+    outputs.make_folder()
+    return {"exr": {f: outputs.path(f"{stem}_{f:04d}.exr") for f in frames} if write_exr else {},
+            "png": {f: outputs.path(f"{stem}_{f:04d}.png") for f in frames} if preview == "png" else {},
+            "gif": outputs.path(f"{stem}.gif") if preview == "gif" else None}
+
+
+def write_frame(outputs, temps: dict, frame: int, result, image):
+    """Write a frame's reserved EXR and PNG (``temps`` from :func:`reserve_outputs`) to their
+    temporary files. Returns the EXR's final path (where it lands when the run commits) or None."""
     exr_path = None
-    if write_exr:
+    if frame in temps["exr"]:
         from .io.exr import write_exr as _write_exr
 
-        exr_path = outdir / f"{stem}_{frame:04d}.exr"
-        written.append(exr_path)
-        _write_exr(exr_path, result)
-    if preview == "png":
+        _write_exr(temps["exr"][frame], result)
+        exr_path = outputs.final(temps["exr"][frame])
+    if frame in temps["png"]:
         from .io.preview import write_png
 
-        png = outdir / f"{stem}_{frame:04d}.png"
-        written.append(png)
-        write_png(png, image)
+        write_png(temps["png"][frame], image)
     return exr_path
 
 
@@ -190,25 +223,11 @@ def preview_camera(scene, preview, view):
     return None
 
 
-def rollback(written: list, outdir: Path, created: bool):
-    """Remove the files of a failed run (and the folder, if the run created it)."""
-    for path in written:
-        try:
-            path.unlink()
-        except OSError:
-            pass
-    if created:
-        try:
-            outdir.rmdir()
-        except OSError:
-            pass
-
-
 def animate(scene, outdir, *, method: str | None = None, combine: str | None = None, samples: int | None = None,
             device=None, frames=None, write_exr: bool = True, preview: str | None = "gif", progress=None,
             memory_cap_bytes=None, exposure="auto", fps: float = 12.0, slice_axis: int = 0,
             view: str = "camera", curve: str = "clamp", gamma=2.2, objects: bool = True,
-            client=None) -> list[dict]:
+            client=None, inputs=()) -> list[dict]:
     """Propagate every frame of an animated scene incrementally and write the frames.
 
     Parameters
@@ -254,6 +273,10 @@ def animate(scene, outdir, *, method: str | None = None, combine: str | None = N
         the finer controls). The frames are those of a local run; this process writes every
         file, as it does locally. ``device`` is then the device every worker uses (default:
         each worker's own).
+    inputs : iterable of path, optional
+        More files the run reads (the scene file when ``scene`` is a Scene); no output may be
+        one of them. The scene file (``scene`` given as a path) and the files of mask and voxel
+        objects are always included.
 
     Returns
     -------
@@ -271,10 +294,10 @@ def animate(scene, outdir, *, method: str | None = None, combine: str | None = N
         return animate_on(client, scene, outdir, method=method, combine=combine, samples=samples, device=device,
                           frames=frames, write_exr=write_exr, preview=preview, progress=progress,
                           memory_cap_bytes=memory_cap_bytes, exposure=exposure, fps=fps, slice_axis=slice_axis,
-                          view=view, curve=curve, gamma=gamma, objects=objects)
+                          view=view, curve=curve, gamma=gamma, objects=objects, inputs=inputs)
     scene, source, outdir, preview, progress, chosen = check_arguments(
         scene, outdir, frames=frames, write_exr=write_exr, preview=preview, progress=progress, view=view,
-        slice_axis=slice_axis)
+        slice_axis=slice_axis, fps=fps, exposure=exposure, curve=curve, gamma=gamma)
     stem = _stem(scene, source)
     prop = Propagator(scene, method, combine, samples=samples, device=device, memory_cap_bytes=memory_cap_bytes)
     if preview == "gif":
@@ -285,22 +308,24 @@ def animate(scene, outdir, *, method: str | None = None, combine: str | None = N
         from .io.preview import write_png  # noqa: F401
 
     camera = preview_camera(scene, preview, view)
+    if preview == "gif":
+        _check_gif_memory(scene, len(chosen), camera, slice_axis)
+    from .io.outputs import Outputs, input_paths
+
+    outputs = Outputs(outdir, inputs=input_paths(scene, source) + _paths(inputs))
     look = {"exposure": exposure, "curve": curve, "gamma": gamma}  # the first frame fixes an "auto" exposure
-    created = not outdir.exists()
-    written: list[Path] = []
     records: list[dict] = []
     images = []
     full_work = None
-    try:
-        outdir.mkdir(parents=True, exist_ok=True)
+    with outputs:  # every file renamed into place after the last frame; none on a failure
+        temps = reserve_outputs(outputs, stem, chosen, write_exr=write_exr, preview=preview)
         for frame in chosen:
             start = time.perf_counter()
             result, image, look = frame_step(prop, scene, frame, camera=camera, preview=preview,
                                              slice_axis=slice_axis, look=look, objects=objects, device=device)
             if result.stats["full"]:
                 full_work = result.stats["work"]
-            exr_path = write_frame(outdir, stem, frame, result, image, write_exr=write_exr, preview=preview,
-                                   written=written)
+            exr_path = write_frame(outputs, temps, frame, result, image)
             if preview == "gif":
                 images.append(image)
             record = frame_record(frame, result.stats, full_work, start, exr_path)
@@ -308,17 +333,19 @@ def animate(scene, outdir, *, method: str | None = None, combine: str | None = N
             if progress is not None:
                 progress(format_frame(record))
             del result
-        if preview == "gif":
-            gif = outdir / f"{stem}.gif"
-            written.append(gif)
-            write_gif(gif, images, fps=fps)
-    except BaseException:
-        rollback(written, outdir, created)
-        raise
+        if temps["gif"] is not None:
+            write_gif(temps["gif"], images, fps=fps)
     return records
 
 
-def check_arguments(scene, outdir, *, frames, write_exr, preview, progress, view, slice_axis):
+def _paths(inputs) -> list[Path]:
+    if isinstance(inputs, (str, bytes, os.PathLike)):
+        inputs = [inputs]
+    return [Path(p) for p in inputs]
+
+
+def check_arguments(scene, outdir, *, frames, write_exr, preview, progress, view, slice_axis, fps=12.0,
+                    exposure="auto", curve="clamp", gamma=2.2):
     """Validate :func:`animate`'s arguments (loading ``scene`` if it is a path). Returns
     ``(scene, source path or None, outdir as Path, preview, progress callable or None, frames)``."""
     from . import animation
@@ -334,9 +361,9 @@ def check_arguments(scene, outdir, *, frames, write_exr, preview, progress, view
         raise TypeError(f"scene must be a Scene or the path of a scene file, got {type(scene).__name__}")
     if isinstance(outdir, bool) or not isinstance(outdir, (str, os.PathLike)):
         raise TypeError(f"outdir must be a str or os.PathLike, got {outdir!r}")
-    outdir = Path(outdir)
-    if outdir.exists() and not outdir.is_dir():
-        raise ValueError(f"outdir {str(outdir)!r} exists and is not a folder")
+    from .io.outputs import check_folder
+
+    outdir = check_folder(outdir, "outdir")
     if preview == "none":
         preview = None
     if preview not in PREVIEWS:
@@ -351,5 +378,12 @@ def check_arguments(scene, outdir, *, frames, write_exr, preview, progress, view
         raise ValueError(f"view must be 'camera' or 'slice', got {view!r}")
     if isinstance(slice_axis, bool) or not isinstance(slice_axis, Integral) or not 0 <= slice_axis <= 2:
         raise ValueError(f"slice_axis must be 0, 1 or 2, got {slice_axis!r}")
+    if isinstance(fps, bool) or not isinstance(fps, (int, float, np.integer, np.floating)) or not (0 < fps <= 100):
+        raise ValueError(f"fps must be a number in (0, 100], got {fps!r}")
+    if preview is not None:  # a bad exposure, curve or gamma fails now, not after frame 0
+        from .display import tonemap
+
+        tonemap(np.zeros((1, 1, 3), np.float32), exposure=0.0 if exposure == "auto" else exposure, curve=curve,
+                gamma=gamma)
     chosen = _frame_list(frames, animation.frame_count(scene))
     return scene, source, outdir, preview, progress, chosen

@@ -9,18 +9,27 @@
 ``tcp://head:8786``): the lights, or the frames, are then propagated on the cluster's workers
 and this process writes the files (``warp_mas.distributed``; needs ``warp-mas[distributed]``).
 
-Errors are one line on stderr and exit status 2; nothing is left behind. Warp, OpenEXR and
-Pillow are imported only once the arguments are known to be good.
+Errors are one line on stderr and exit status 2 (MemoryError included). Every output is
+reserved before any work (an output folder below a file, or an output that is one of the run's
+inputs, is refused) and written to a temporary file that is renamed into place only when all
+of them are complete: a failed or interrupted run leaves every earlier file exactly as it was
+and removes only the temporary files it created. Ctrl-C exits with status 130, SIGTERM with
+143. Warp, OpenEXR and Pillow are imported only once the arguments are known to be good.
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
 EXIT_ERROR = 2
+#: Exit statuses after SIGINT (Ctrl-C) and SIGTERM: 128 + the signal number, as shells report.
+EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
 
 
 class CommandError(Exception):
@@ -96,34 +105,59 @@ def _prepare_kernels(device, *tasks: str) -> None:
         _say(f"compiled Warp kernels in {report['seconds']:.1f} s (kept in the kernel cache for later runs)")
 
 
-class Outputs:
-    """Files written by one command: removed again if the command fails part way."""
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so that every cleanup runs as for Ctrl-C."""
 
-    def __init__(self, outdir: Path):
-        self.outdir = outdir
-        self.created_dir = not outdir.exists()
-        self.paths: list[Path] = []
 
-    def path(self, name: str) -> Path:
-        path = self.outdir / name
-        self.paths.append(path)
-        return path
+def _raise_terminated(signum, frame):
+    raise Terminated()
 
-    def rollback(self):
-        for path in self.paths:
-            path.unlink(missing_ok=True)
-        if self.created_dir:
-            try:
-                self.outdir.rmdir()
-            except OSError:
-                pass
+
+def _outputs(args, scene, names: list[str]):
+    """Reserve every output of the command now (before any work): ``(Outputs, temp paths)``.
+
+    Refuses a folder below a file, an unwritable folder and an output that is one of the
+    command's inputs; a failed or interrupted command leaves earlier files as they were.
+    """
+    from .io.outputs import Outputs, input_paths
+
+    outputs = Outputs(args.outdir, inputs=input_paths(scene, args.scene), argument="-o/--outdir")
+    try:
+        return outputs, [outputs.path(name) for name in names]
+    except BaseException:
+        outputs.rollback()
+        raise
 
 
 def _check_outdir(outdir: str) -> Path:
-    path = Path(outdir)
-    if path.exists() and not path.is_dir():
-        raise CommandError(f"-o/--outdir {outdir!r} exists and is not a folder")
-    return path
+    from .io.outputs import check_folder
+
+    return check_folder(outdir, "-o/--outdir")
+
+
+def _check_device(name):
+    """The Warp device named by --device, or a one-line error listing the devices there are."""
+    if name is None:
+        return None
+    import warp as wp
+
+    from .quiet import init_warp, quiet_warp
+
+    quiet_warp()  # no banner
+    init_warp(name)  # the CUDA driver notice only when a CUDA device is asked for
+
+    try:
+        return str(wp.get_device(name))
+    except Exception:
+        available = ", ".join(str(d) for d in wp.get_devices())
+        raise CommandError(f"--device {name!r} is not available on this machine; devices: {available}") from None
+
+
+def _check_memory(scene, device, command: str) -> None:
+    """The propagation's memory, estimated before any work (every light's layer is kept)."""
+    from .propagate import check_memory
+
+    check_memory(scene, True, device, caller=f"warp-mas {command}")
 
 
 def _load(args):
@@ -181,36 +215,36 @@ def _preview(scene, result, args):
 def cmd_render(args) -> None:
     scene = _load(args)
     method, combine, samples = _settings(args, scene)
-    outputs = Outputs(_check_outdir(args.outdir))
+    device = _check_device(args.device)
+    _check_memory(scene, device, "render")
     stem = Path(args.scene).stem
-    n_rays = "every cell" if method == "exact" else "the boundary cells"
-    _header(scene, method, combine, samples)
-    from .io.exr import write_exr
-    from .io.preview import write_png
-    from .propagate import propagate
+    outputs, (exr_temp, png_temp) = _outputs(args, scene, [f"{stem}.exr", f"{stem}.png"])
+    with outputs:
+        n_rays = "every cell" if method == "exact" else "the boundary cells"
+        _header(scene, method, combine, samples)
+        from .io.exr import write_exr
+        from .io.preview import write_png
+        from .propagate import propagate
 
-    _prepare_kernels(args.device, method)
-    client = _client(args)
-    start = time.perf_counter()
-    try:
-        result = propagate(scene, method, combine, samples=samples, device=args.device,
-                           progress=Progress(f"propagating toward {n_rays}", "ray" if method == "bresenham" else "cell"),
-                           client=client)
-    finally:
-        if client is not None:
-            client.close()
-    seconds = time.perf_counter() - start
-    where = result.stats["device"]
-    if "workers" in result.stats:
-        where = f"{result.stats['workers']} Dask worker(s) ({where}, {result.stats['tasks']} task(s))"
-    _say(f"propagated {result.stats['work']:,} ray steps in {seconds:.3f} s on {where}")
-    try:
-        outputs.outdir.mkdir(parents=True, exist_ok=True)
-        exr = write_exr(outputs.path(f"{stem}.exr"), result)
-        png = write_png(outputs.path(f"{stem}.png"), _preview(scene, result, args))
-    except BaseException:
-        outputs.rollback()
-        raise
+        _prepare_kernels(device, method)
+        client = _client(args)
+        start = time.perf_counter()
+        try:
+            result = propagate(scene, method, combine, samples=samples, device=device,
+                               progress=Progress(f"propagating toward {n_rays}",
+                                                 "ray" if method == "bresenham" else "cell"),
+                               client=client)
+        finally:
+            if client is not None:
+                client.close()
+        seconds = time.perf_counter() - start
+        where = result.stats["device"]
+        if "workers" in result.stats:
+            where = f"{result.stats['workers']} Dask worker(s) ({where}, {result.stats['tasks']} task(s))"
+        _say(f"propagated {result.stats['work']:,} ray steps in {seconds:.3f} s on {where}")
+        write_exr(exr_temp, result)
+        write_png(png_temp, _preview(scene, result, args))
+    exr, png = outputs.final(exr_temp), outputs.final(png_temp)
     _say(f"wrote {exr} (linear HDR shading, {len(scene.lights)} per-light layer(s))")
     _say(f"wrote {png} (tone-mapped preview{', the camera view' if scene.ndim == 3 else ''})")
     _say(f"done in {time.perf_counter() - start:.3f} s")
@@ -223,39 +257,40 @@ def cmd_compare(args) -> None:
     method, combine, samples = _settings(args, scene)
     if args.resolution < 1:
         raise CommandError(f"--resolution must be >= 1, got {args.resolution}")
-    outputs = Outputs(_check_outdir(args.outdir))
+    device = _check_device(args.device)
+    _check_memory(scene, device, "compare")
     stem = Path(args.scene).stem
-    from .classic import shadow_map, shadow_volume
-    from .display import side_by_side
-    from .io.preview import write_png
-    from .propagate import propagate
+    outputs, (png_temp,) = _outputs(args, scene, [f"{stem}_compare.png"])
+    with outputs:
+        from .classic import shadow_map, shadow_volume
+        from .display import side_by_side
+        from .io.preview import write_png
+        from .propagate import propagate
 
-    _prepare_kernels(args.device, method)
-    start = time.perf_counter()
-    panels = {}
-    t0 = time.perf_counter()
-    panels[f"shadow mapping ({args.resolution} bins)"] = shadow_map(scene, resolution=args.resolution, combine=combine).shading
-    t1 = time.perf_counter()
-    panels["shadow volumes"] = shadow_volume(scene, combine=combine).shading
-    t2 = time.perf_counter()
-    panels[f"light ray-casting ({method})"] = propagate(scene, method, combine, samples=samples, device=args.device).shading
-    t3 = time.perf_counter()
-    _say(f"{scene.name}: shadow mapping {t1 - t0:.3f} s, shadow volumes {t2 - t1:.3f} s, ray casting {t3 - t2:.3f} s")
-    from .previews import difference_picture, shading_exposure, shading_picture
+        _prepare_kernels(device, method)
+        start = time.perf_counter()
+        panels = {}
+        t0 = time.perf_counter()
+        panels[f"shadow mapping ({args.resolution} bins)"] = shadow_map(scene, resolution=args.resolution,
+                                                                         combine=combine).shading
+        t1 = time.perf_counter()
+        panels["shadow volumes"] = shadow_volume(scene, combine=combine).shading
+        t2 = time.perf_counter()
+        panels[f"light ray-casting ({method})"] = propagate(scene, method, combine, samples=samples,
+                                                            device=device).shading
+        t3 = time.perf_counter()
+        _say(f"{scene.name}: shadow mapping {t1 - t0:.3f} s, shadow volumes {t2 - t1:.3f} s, "
+             f"ray casting {t3 - t2:.3f} s")
+        from .previews import difference_picture, shading_exposure, shading_picture
 
-    # One exposure for every panel (the ray casting's), so that their brightness compares.
-    ray_casting = list(panels.values())[-1]
-    look = dict(_look(args), exposure=shading_exposure(scene, ray_casting, args.exposure, gamma=args.gamma))
-    images = [shading_picture(scene, shading, objects=args.objects, **look) for shading in panels.values()]
-    images.append(difference_picture(ray_casting, panels["shadow volumes"]))
-    labels = list(panels) + ["ray casting - shadow volumes"]
-    try:
-        outputs.outdir.mkdir(parents=True, exist_ok=True)
-        png = write_png(outputs.path(f"{stem}_compare.png"), side_by_side(images, labels=labels, gap=8))
-    except BaseException:
-        outputs.rollback()
-        raise
-    _say(f"wrote {png} ({', '.join(labels)})")
+        # One exposure for every panel (the ray casting's), so that their brightness compares.
+        ray_casting = list(panels.values())[-1]
+        look = dict(_look(args), exposure=shading_exposure(scene, ray_casting, args.exposure, gamma=args.gamma))
+        images = [shading_picture(scene, shading, objects=args.objects, **look) for shading in panels.values()]
+        images.append(difference_picture(ray_casting, panels["shadow volumes"]))
+        labels = list(panels) + ["ray casting - shadow volumes"]
+        write_png(png_temp, side_by_side(images, labels=labels, gap=8))
+    _say(f"wrote {outputs.final(png_temp)} ({', '.join(labels)})")
     _say(f"done in {time.perf_counter() - start:.3f} s")
 
 
@@ -265,14 +300,16 @@ def cmd_animate(args) -> None:
     if not scene.animation:
         raise CommandError(f"{args.scene} has no [[animation]] keyframes to animate")
     outdir = _check_outdir(args.outdir)
+    device = _check_device(args.device)
     from .animate import animate
 
     _prepare_kernels(args.device, method, "incremental")
     client = _client(args)
     start = time.perf_counter()
     try:
-        rows = animate(scene, outdir, method=method, combine=combine, samples=samples, device=args.device,
-                       frames=args.frames, progress=_say, objects=args.objects, client=client, **_look(args))
+        rows = animate(scene, outdir, method=method, combine=combine, samples=samples, device=device,
+                       frames=args.frames, progress=_say, objects=args.objects, client=client,
+                       inputs=[args.scene], **_look(args))
     finally:
         if client is not None:
             client.close()
@@ -284,34 +321,45 @@ def cmd_view(args) -> None:
     if scene.ndim != 3:
         raise CommandError(f"view needs a 3D scene; {args.scene} is {scene.ndim}D with shape {scene.shape}")
     method, combine, samples = _settings(args, scene)
-    outputs = Outputs(_check_outdir(args.outdir))
-    stem = Path(args.scene).stem
-    from .io.preview import write_png
-    from .io.exr import write_image_exr
-    from .previews import camera_view, view_picture
-    from .propagate import propagate
+    device = _check_device(args.device)
     from .render import Camera
+    from .render.view import check_view_memory
 
     camera = Camera.from_scene(scene)
-    _header(scene, method, combine, samples, f"; a {camera.size[1]}x{camera.size[0]} view")
-    _prepare_kernels(args.device, method, "view")
-    start = time.perf_counter()
-    result = propagate(scene, method, combine, samples=samples, device=args.device,
-                       progress=Progress("propagating", "ray" if method == "bresenham" else "cell"))
-    t1 = time.perf_counter()
-    image, stops, camera = camera_view(scene, result, exposure=args.exposure, device=args.device, camera=camera)
-    t2 = time.perf_counter()
-    _say(f"{scene.name}: propagated in {t1 - start:.3f} s ({method}), rendered {image.shape[1]}x{image.shape[0]} "
-         f"view in {t2 - t1:.3f} s")
+    check_view_memory(camera, device)  # before propagating, not after
+    _check_memory(scene, device, "view")
+    stem = Path(args.scene).stem
+    outputs, (exr_temp, png_temp) = _outputs(args, scene, [f"{stem}_view.exr", f"{stem}_view.png"])
+    with outputs:
+        from .io.exr import write_image_exr
+        from .io.preview import write_png
+        from .previews import camera_view, view_picture
+        from .propagate import propagate
+
+        _header(scene, method, combine, samples, f"; a {camera.size[1]}x{camera.size[0]} view")
+        _prepare_kernels(device, method, "view")
+        start = time.perf_counter()
+        result = propagate(scene, method, combine, samples=samples, device=device,
+                           progress=Progress("propagating", "ray" if method == "bresenham" else "cell"))
+        t1 = time.perf_counter()
+        image, stops, camera = camera_view(scene, result, exposure=args.exposure, device=device, camera=camera)
+        t2 = time.perf_counter()
+        _say(f"{scene.name}: propagated in {t1 - start:.3f} s ({method}), rendered {image.shape[1]}x{image.shape[0]} "
+             f"view in {t2 - t1:.3f} s")
+        write_image_exr(exr_temp, image, attributes=_camera_attributes(camera, stops))
+        write_png(png_temp, view_picture(image, curve=args.curve, gamma=args.gamma))
+    _say(f"wrote {outputs.final(exr_temp)} (HDR view, exposure {stops:+.2f} stops, camera in the header)")
+    _say(f"wrote {outputs.final(png_temp)} (tone-mapped)")
+
+
+def _positive_int(text: str) -> int:
     try:
-        outputs.outdir.mkdir(parents=True, exist_ok=True)
-        exr = write_image_exr(outputs.path(f"{stem}_view.exr"), image, attributes=_camera_attributes(camera, stops))
-        png = write_png(outputs.path(f"{stem}_view.png"), view_picture(image, curve=args.curve, gamma=args.gamma))
-    except BaseException:
-        outputs.rollback()
-        raise
-    _say(f"wrote {exr} (HDR view, exposure {stops:+.2f} stops, camera in the header)")
-    _say(f"wrote {png} (tone-mapped)")
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
+    return value
 
 
 def _camera_attributes(camera, stops: float) -> dict:
@@ -360,7 +408,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("-o", "--outdir", required=True, help="folder for the outputs (created if missing)")
         p.add_argument("--method", choices=["bresenham", "exact"], help="default: the scene's [render] method")
         p.add_argument("--combine", choices=["mean", "sum"], help="default: the scene's [render] combine")
-        p.add_argument("--samples", type=int, help="sub-cell samples for --method exact")
+        p.add_argument("--samples", type=_positive_int, help="sub-cell samples for --method exact")
         p.add_argument("--device", default=None, help="Warp device, e.g. cpu or cuda:0 (default: Warp's default)")
         p.add_argument("--exposure", type=_exposure, default="auto",
                        help="preview exposure in stops, or 'auto' (default: the lit level shows as white)")
@@ -386,7 +434,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_compare)
     p = sub.add_parser("animate", help="render the scene's keyframed animation incrementally")
     common(p)
-    p.add_argument("--frames", type=int, default=None, help="number of frames (default: the scene's)")
+    p.add_argument("--frames", type=_positive_int, default=None, help="number of frames (default: the scene's)")
     scheduler(p)
     p.set_defaults(func=cmd_animate)
     p = sub.add_parser("view", help="render a 3D scene from its [camera]")
@@ -397,16 +445,31 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _raise_terminated)
     try:
-        if not Path(args.scene).is_file():
+        if not Path(args.scene).exists():
             raise CommandError(f"scene file {args.scene!r} does not exist")
+        if not Path(args.scene).is_file():
+            raise CommandError(f"scene file {args.scene!r} is not a file")
         args.func(args)
     except (CommandError, ValueError, TypeError, OSError) as exc:
         print(f"warp-mas: error: {exc}", file=sys.stderr)
         return EXIT_ERROR
+    except MemoryError as exc:
+        print(f"warp-mas: error: out of memory ({exc or 'no details'}); try a smaller grid, fewer lights "
+              f"or a smaller image", file=sys.stderr)
+        return EXIT_ERROR
+    except Terminated:
+        print("warp-mas: terminated", file=sys.stderr)
+        return EXIT_TERMINATED
     except KeyboardInterrupt:
         print("warp-mas: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     return 0
 
 

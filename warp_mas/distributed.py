@@ -34,7 +34,6 @@ import math
 import os
 import time
 import uuid
-from pathlib import Path
 
 import numpy as np
 
@@ -422,7 +421,8 @@ def _look_task(scene, frame: int, settings: dict) -> dict:
 def animate_on(client, scene, outdir, *, method=None, combine=None, samples=None, device=None, frames=None,
                write_exr: bool = True, preview="gif", progress=None, memory_cap_bytes=None, exposure="auto",
                fps: float = 12.0, slice_axis: int = 0, view: str = "camera", curve: str = "clamp", gamma=2.2,
-               objects: bool = True, chunk_frames: int | None = None, piece_bytes: int | None = None) -> list[dict]:
+               objects: bool = True, inputs=(), chunk_frames: int | None = None,
+               piece_bytes: int | None = None) -> list[dict]:
     """``wm.animate`` with the frames spread over the workers of a Dask cluster.
 
     The frame list is cut into contiguous chunks (``chunk_frames`` frames each; default one
@@ -434,8 +434,10 @@ def animate_on(client, scene, outdir, *, method=None, combine=None, samples=None
 
     **Who writes:** this process, the client, writes every file (EXR, PNG, GIF) as the pieces
     arrive, through the same atomic writers as a local run; the workers write nothing, so no
-    shared filesystem is needed. If the run fails or is interrupted, the files it wrote are
-    removed again (and ``outdir``, if it created it), as locally. The client fetches one
+    shared filesystem is needed. Every output is reserved before the first task is sent and
+    renamed into place only after the last frame (``warp_mas.io.outputs``): if the run fails or
+    is interrupted, only its temporary files (and the folders it created) are removed, and files
+    from earlier runs stay as they were, as locally. The client fetches one
     piece at a time, as it writes it; a worker holds at most two pieces of a chunk.
 
     An ``"auto"`` preview exposure is measured first, by one task that propagates the first
@@ -443,7 +445,9 @@ def animate_on(client, scene, outdir, *, method=None, combine=None, samples=None
 
     Other parameters as for :func:`warp_mas.animate`; returns its records, in frame-list order.
     """
-    from .animate import _stem, check_arguments, format_frame, rollback, write_frame
+    from .animate import _check_gif_memory, _paths, _stem, check_arguments, format_frame, preview_camera, \
+        reserve_outputs, write_frame
+    from .io.outputs import Outputs, input_paths
     from .incremental import _check_cap
     from .propagate import resolve_settings
     from .result import Result
@@ -451,7 +455,7 @@ def animate_on(client, scene, outdir, *, method=None, combine=None, samples=None
     check_client(client)
     scene, source, outdir, preview, progress, chosen = check_arguments(
         scene, outdir, frames=frames, write_exr=write_exr, preview=preview, progress=progress, view=view,
-        slice_axis=slice_axis)
+        slice_axis=slice_axis, fps=fps, exposure=exposure, curve=curve, gamma=gamma)
     method, combine, samples = resolve_settings(scene, method, combine, samples)
     _check_cap(memory_cap_bytes)
     stem = _stem(scene, source)
@@ -471,8 +475,9 @@ def animate_on(client, scene, outdir, *, method=None, combine=None, samples=None
                 "write_exr": write_exr}
     run = uuid.uuid4().hex[:8]
 
-    created = not outdir.exists()
-    written: list[Path] = []
+    if preview == "gif":
+        _check_gif_memory(scene, len(chosen), preview_camera(scene, preview, view), slice_axis)
+    outputs = Outputs(outdir, inputs=input_paths(scene, source) + _paths(inputs))
     records: list = [None] * len(chosen)
     images: list = [None] * len(chosen)
     futures = []
@@ -481,7 +486,7 @@ def animate_on(client, scene, outdir, *, method=None, combine=None, samples=None
     try:
         from distributed import as_completed
 
-        outdir.mkdir(parents=True, exist_ok=True)
+        temps = reserve_outputs(outputs, stem, chosen, write_exr=write_exr, preview=preview)
         scene_future = client.scatter(scene, broadcast=True, hash=False)
         if preview is not None and settings["look"]["exposure"] == "auto":
             # one exposure for every frame, measured on the first, as locally
@@ -519,8 +524,7 @@ def animate_on(client, scene, outdir, *, method=None, combine=None, samples=None
                 result = Result(shading=item["shading"], per_light=item["per_light"], blackboard=None, method=method,
                                 combine=combine, lights=list(scene.lights), voxel_size=scene.voxel_size,
                                 origin=tuple(scene.origin), name=scene.name, samples=samples)
-                exr = write_frame(outdir, stem, record["frame"], result, item["image"], write_exr=write_exr,
-                                  preview=preview, written=written)
+                exr = write_frame(outputs, temps, record["frame"], result, item["image"])
                 record["exr"] = None if exr is None else str(exr)
                 record["seconds_total"] += time.perf_counter() - start
                 records[pos] = record
@@ -531,15 +535,14 @@ def animate_on(client, scene, outdir, *, method=None, combine=None, samples=None
                 if progress is not None:
                     progress(format_frame(records[reported]))
                 reported += 1
-        if preview == "gif":
-            gif = outdir / f"{stem}.gif"
-            written.append(gif)
-            write_gif(gif, images, fps=fps)
+        if temps["gif"] is not None:
+            write_gif(temps["gif"], images, fps=fps)
+        outputs.commit()
     except BaseException:
         unfinished = [f for f in futures if not f.done()]
         if unfinished:
             client.cancel(unfinished)
-        rollback(written, outdir, created)
+        outputs.rollback()
         raise
     finally:
         del futures, scene_future

@@ -93,7 +93,8 @@ from .kernels import affected as ka
 from .kernel_cache import load_kernels, modules_for
 from .kernels.exact import BRICK_SIZE, brick_count
 from .kernels.shading import vec3l
-from .propagate import cast_bresenham, cast_exact, exact_work, make_result, resolve_settings, scene_constants, shade
+from .propagate import (cast_bresenham, cast_exact, check_memory, exact_work, make_result, resolve_settings,
+                        scene_constants, shade)
 from .result import Result
 from .scene import Scene, validate_absorption
 
@@ -335,6 +336,7 @@ class Propagator:
         self.fused = fused
         self.method, self.combine, self.samples = method, combine, samples
         self._cap_arg = _check_cap(memory_cap_bytes)
+        check_memory(scene, True, device, caller="Propagator")  # every light's blackboard and shading stay on the device
         self._scene = scene
         self._dscene = DeviceScene(scene, device)
         ds = self._dscene

@@ -260,6 +260,31 @@ def propagate_combined(dscene: DeviceScene, method: str, combine: str, samples: 
     return fixed, work
 
 
+def check_memory(scene: Scene, per_light: bool, device=None, caller: str = "propagate") -> int:
+    """Refuse, before allocating, a propagation estimated not to fit in the memory available
+    (``warp_mas.memory``); returns the estimate in bytes. ``caller`` names what asks, in the
+    message: ``"propagate"`` (whose way out may be ``per_light=False``) or another name."""
+    from .memory import device_is_cpu, propagation_bytes, require
+
+    n_cells, n_lights = int(np.prod(scene.shape)), len(scene.lights)
+    grid = "x".join(map(str, scene.shape))
+    if not per_light:
+        what = f"{caller} with per_light=False on a {grid} grid"
+        remedy = "use a smaller grid"
+    elif caller == "propagate":
+        what = f"propagate with per_light=True: {n_lights} light(s) on a {grid} grid"
+        remedy = ("pass per_light=False (lights in batches, only the combined shading kept) or use fewer lights"
+                  if n_lights > 1 else "use a smaller grid")
+    else:
+        what = f"{caller}: {n_lights} light(s) on a {grid} grid, each light's data kept"
+        remedy = "use fewer lights or a smaller grid (propagate(..., per_light=False) keeps only the combined shading)"
+    needed = require(propagation_bytes(n_cells, n_lights, per_light, BATCH_BYTES), what, remedy, device=device)
+    if not device_is_cpu(device):  # the results are copied back to host memory as well
+        lights = n_lights if per_light else 0
+        require((lights + 1) * n_cells * 3 * 4, what + " (its results, copied to the host)", remedy, host=True)
+    return needed
+
+
 def propagate(scene: Scene, method: str | None = None, combine: str | None = None, *, samples: int | None = None,
               device=None, per_light: bool = True, progress=None, client=None) -> Result:
     """Propagate every light through the scene and compute its shading.
@@ -301,6 +326,14 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
         ``shading`` (grid + (3,)), ``per_light`` ((n_lights,) + grid + (3,)), ``blackboard`` and
         ``stats`` (``seconds``, ``work``: cells visited by all rays, ``full``: True). ``seconds``
         leaves out compiling the kernels on a first run (``warp_mas.kernel_cache``).
+    Raises
+    ------
+    ValueError, TypeError
+        For an invalid argument, before anything is allocated.
+    warp_mas.memory.InsufficientMemoryError
+        (a ``MemoryError`` and a ``ValueError``) when the estimated memory (per light and cell
+        with ``per_light=True``) is more than the device or host has available; the message
+        names the way out (``per_light=False``, fewer lights, a smaller grid).
     """
     if client is not None:
         from .distributed import propagate_on
@@ -310,6 +343,9 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
     method, combine, samples = resolve_settings(scene, method, combine, samples)
     if not isinstance(per_light, bool):
         raise TypeError(f"per_light must be True or False, got {per_light!r}")
+    if progress is not None and not callable(progress):
+        raise TypeError(f"progress must be a callable progress(done, total) or None, got {progress!r}")
+    check_memory(scene, per_light, device)
     load_kernels(modules_for(method), device)  # a first run compiles here, outside stats["seconds"]
     start = time.perf_counter()
     dscene = DeviceScene(scene, device)

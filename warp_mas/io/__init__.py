@@ -9,8 +9,8 @@ from ..lazy import lazy_names
 #: name -> module that defines it
 _NAMES = {
     "atomic_path": "atomic", "atomic_write": "atomic",
-    "ExrData": "exr", "read_exr": "exr", "write_exr": "exr", "write_image_exr": "exr",
-    "read_nvdb": "nvdb", "write_nvdb": "nvdb",
+    "ExrData": "exr", "ExrFileError": "exr", "read_exr": "exr", "write_exr": "exr", "write_image_exr": "exr",
+    "NvdbFileError": "nvdb", "read_nvdb": "nvdb", "write_nvdb": "nvdb",
     "write_vdb": "vdb",
     "png_bytes": "preview", "write_gif": "preview", "write_png": "preview",
 }

@@ -379,6 +379,19 @@ def _check_threshold(opaque_threshold) -> float:
     return value
 
 
+#: Bytes per pixel of a view: the float32 RGB image on the device and its copy on the host.
+BYTES_PER_PIXEL = 2 * 3 * 4
+
+
+def check_view_memory(camera: Camera, device=None) -> None:
+    """Refuse a view whose image cannot fit in the memory available (before any work)."""
+    from ..memory import require
+
+    h, w = camera.size
+    require(h * w * BYTES_PER_PIXEL, f"a view of Camera.size = ({h}, {w})",
+            "use a smaller Camera.size (camera.size in the scene file)", device=device)
+
+
 class ViewRenderer:
     """A 3D scene and its shading uploaded to a device once, for rendering many views.
 
@@ -443,6 +456,7 @@ class ViewRenderer:
         _check_options(exposure, ambient, albedo)
         _check_samples(samples)
         _background(background)
+        check_view_memory(camera, self.device)
         image = wp.empty(camera.size, dtype=wp.vec3, device=self.device)
         self.launch(camera, image, background=background, exposure=exposure, ambient=ambient, albedo=albedo,
                     samples=samples)
@@ -516,6 +530,7 @@ def render_view(
     _check_threshold(opaque_threshold)
     _check_samples(samples)
     _background(background)
+    check_view_memory(camera, device)
     renderer = ViewRenderer(scene, result, opaque_threshold=opaque_threshold, colors=colors, device=device)
     return renderer.render(camera, background=background, exposure=exposure, ambient=ambient, albedo=albedo,
                            samples=samples)
