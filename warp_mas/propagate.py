@@ -209,7 +209,7 @@ def propagate_combined(dscene: DeviceScene, method: str, combine: str, samples: 
 
 
 def propagate(scene: Scene, method: str | None = None, combine: str | None = None, *, samples: int | None = None,
-              device=None, per_light: bool = True, progress=None) -> Result:
+              device=None, per_light: bool = True, progress=None, bounces: int | None = None) -> Result:
     """Propagate every light through the scene and compute its shading.
 
     Parameters
@@ -237,6 +237,12 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
     progress : callable, optional
         ``progress(done, total)``, called as slices of the rays (or cells) finish; the launch is
         then split into about 20 slices.
+    bounces : int, optional
+        Orders of diffuse reflection from the surfaces of opaque cells (``scene.albedo``) to
+        add to the direct light (``warp_mas.interreflection``); default the scene's
+        ``[render]`` setting, else 0 (direct light only, exactly as without it). Needs
+        ``method="exact"`` and physical units: ``falloff="inverse_square"`` in 3D,
+        ``"inverse"`` (flatland) in 2D.
 
     Returns
     -------
@@ -245,6 +251,7 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
         ``stats`` (``seconds``, ``work``: cells visited by all rays, ``full``: True).
     """
     method, combine, samples = resolve_settings(scene, method, combine, samples)
+    bounces = resolve_bounces(scene, method, bounces)
     if not isinstance(per_light, bool):
         raise TypeError(f"per_light must be True or False, got {per_light!r}")
     start = time.perf_counter()
@@ -255,15 +262,38 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
                         method=method, combine=combine, lights=list(scene.lights), voxel_size=scene.voxel_size,
                         origin=tuple(scene.origin), name=scene.name, samples=samples)
         result.device_shading, result.device_per_light = shading, None
-        result.stats = {"seconds": time.perf_counter() - start, "work": work, "full": True,
-                        "device": str(dscene.device)}
-        return result
-    blackboard = Blackboard(dscene.n_lights, dscene.grid, dscene.device)
-    cast(dscene, blackboard, method, samples, progress)
-    per_light, shading = shade(dscene, blackboard, combine)
-    result = make_result(dscene, blackboard, per_light, shading, scene=scene, method=method, combine=combine,
-                         samples=samples, stats={})
-    seconds = time.perf_counter() - start
-    work = int(result.blackboard.ray_count.sum()) if method == "bresenham" else exact_work(dscene, None, samples)
-    result.stats = {"seconds": seconds, "work": work, "full": True, "device": str(dscene.device)}
+    else:
+        blackboard = Blackboard(dscene.n_lights, dscene.grid, dscene.device)
+        cast(dscene, blackboard, method, samples, progress)
+        per_light_shading, shading = shade(dscene, blackboard, combine)
+        result = make_result(dscene, blackboard, per_light_shading, shading, scene=scene, method=method,
+                             combine=combine, samples=samples, stats={})
+        work = int(result.blackboard.ray_count.sum()) if method == "bresenham" else exact_work(dscene, None, samples)
+    weight = 1.0 / dscene.n_lights if combine == "mean" else 1.0
+    if method == "exact":
+        result._surface_source = (scene, dscene.device, np.full(dscene.n_lights, weight, np.float32))
+    if bounces:
+        from .interreflection import add_bounces
+
+        add_bounces(result, scene, dscene, bounces, weight)
+    result.stats = {"seconds": time.perf_counter() - start, "work": work, "full": True, "device": str(dscene.device)}
     return result
+
+
+def resolve_bounces(scene: Scene, method: str, bounces=None) -> int:
+    """``bounces`` (default: the scene's ``[render]`` setting, else 0), validated against the
+    method and the lights' falloff."""
+    bounces = scene.render.get("bounces", 0) if bounces is None else bounces
+    if isinstance(bounces, bool) or not isinstance(bounces, Integral):
+        raise TypeError(f"bounces must be an int, got {bounces!r}")
+    if bounces < 0:
+        raise ValueError(f"bounces must be >= 0, got {bounces!r}")
+    if bounces == 0:
+        return 0
+    if method != "exact":
+        raise ValueError(f"bounces={bounces!r} needs method='exact' (diffuse reflection is carried with exact "
+                         f"transmittance); got method={method!r}")
+    from .interreflection import check_bounces, check_physical
+
+    check_physical(scene.lights, scene.ndim, f"bounces={bounces!r}")
+    return check_bounces(bounces)

@@ -32,6 +32,18 @@ class Result:
         Sub-cell samples per cell (``method="exact"``); 1 for Bresenham.
     stats : dict
         ``seconds``, ``work`` (cells visited by all rays), ``full`` and the like.
+    bounces : int
+        Orders of diffuse reflection included (``propagate(..., bounces=N)``); 0: direct light.
+    surface_irradiance : ndarray of float32, shape ``(2 * ndim,) + grid + (3,)``
+        Irradiance on each face of each opaque cell, faces in axis order, minus side then plus
+        side (``(-z, +z, -y, +y, -x, +x)`` in 3D), direct plus ``bounces`` orders of reflection;
+        0 where the face is not a surface. Computed on first access when ``bounces == 0``
+        (method ``"exact"``, physical falloff only; see ``warp_mas.interreflection``).
+    direct_shading, indirect_shading : ndarray of float32, shape ``grid + (3,)``
+        The direct and the reflected part of ``shading`` (``indirect_shading`` is 0 for
+        ``bounces == 0``).
+    surface_irradiance_direct : ndarray, like ``surface_irradiance``
+        Its direct part.
 
     On the CPU ``shading`` and ``per_light`` are views of the Warp arrays the shading kernel
     wrote, which stay available as ``device_shading`` and ``device_per_light``. With a single
@@ -50,6 +62,54 @@ class Result:
     name: str = "scene"
     samples: int = 1
     stats: dict = field(default_factory=dict)
+    bounces: int = 0
+    _surface_irradiance: np.ndarray | None = field(default=None, repr=False)
+    _surface_irradiance_direct: np.ndarray | None = field(default=None, repr=False)
+    _direct_shading: np.ndarray | None = field(default=None, repr=False)
+    _indirect_shading: np.ndarray | None = field(default=None, repr=False)
+    #: ``(scene, device, weights)`` to compute the direct surface irradiance from on demand
+    _surface_source: tuple | None = field(default=None, repr=False)
+
+    @property
+    def surface_irradiance(self) -> np.ndarray:
+        if self._surface_irradiance is None:
+            if self._surface_source is None:
+                raise ValueError("surface_irradiance needs a result of propagate(..., method='exact'); this one "
+                                 f"has method={self.method!r}")
+            from .interreflection import surface_irradiance
+
+            self._surface_irradiance = surface_irradiance(*self._surface_source)
+        return self._surface_irradiance
+
+    @surface_irradiance.setter
+    def surface_irradiance(self, value):
+        self._surface_irradiance = value
+
+    @property
+    def surface_irradiance_direct(self) -> np.ndarray:
+        if self._surface_irradiance_direct is None:
+            return self.surface_irradiance if self.bounces == 0 else None
+        return self._surface_irradiance_direct
+
+    @surface_irradiance_direct.setter
+    def surface_irradiance_direct(self, value):
+        self._surface_irradiance_direct = value
+
+    @property
+    def direct_shading(self) -> np.ndarray:
+        return self.shading if self._direct_shading is None else self._direct_shading
+
+    @direct_shading.setter
+    def direct_shading(self, value):
+        self._direct_shading = value
+
+    @property
+    def indirect_shading(self) -> np.ndarray:
+        return np.zeros_like(self.shading) if self._indirect_shading is None else self._indirect_shading
+
+    @indirect_shading.setter
+    def indirect_shading(self, value):
+        self._indirect_shading = value
 
     @property
     def shape(self) -> tuple[int, ...]:

@@ -110,6 +110,10 @@ class Scene:
         Keyframes from a scene file's ``[[animation]]`` tables.
     camera : dict, optional
         The ``[camera]`` table of a 3D scene file, for ``render_view``.
+    albedo : array_like, shape ``absorption.shape``, optional, keyword-only
+        Diffuse reflectance (RGB, in ``[0, 1]``) of the opaque cells' surfaces, used by
+        ``propagate(..., bounces=N)``; None (default) reflects nothing. Values at cells that
+        are not opaque are ignored.
     """
 
     absorption: np.ndarray
@@ -121,9 +125,12 @@ class Scene:
     render: dict = field(default_factory=dict)
     animation: list = field(default_factory=list)
     camera: dict | None = None
+    albedo: np.ndarray | None = field(default=None, kw_only=True)
 
     def __post_init__(self):
         self.absorption = validate_absorption(self.absorption)
+        if self.albedo is not None:
+            self.albedo = validate_albedo(self.albedo, self.absorption.shape)
         self.lights = validate_lights(self.lights, self.absorption.shape[:-1])
         if isinstance(self.voxel_size, bool) or not isinstance(self.voxel_size, (int, float, np.floating, np.integer)):
             raise TypeError(f"Scene.voxel_size must be a number, got {self.voxel_size!r}")
@@ -159,7 +166,8 @@ class Scene:
         """Return a copy of the scene with some fields replaced (and validated again)."""
         fields = dict(absorption=self.absorption, lights=list(self.lights), voxel_size=self.voxel_size,
                       origin=self.origin, name=self.name, objects=list(self.objects),
-                      render=dict(self.render), animation=list(self.animation), camera=self.camera)
+                      render=dict(self.render), animation=list(self.animation), camera=self.camera,
+                      albedo=self.albedo)
         fields.update(changes)
         return Scene(**fields)
 
@@ -186,6 +194,26 @@ def validate_absorption(absorption) -> np.ndarray:
         outside = (grid < 0.0) | (grid > 1.0)
         bad = tuple(int(i) for i in np.argwhere(outside)[0])
         raise ValueError(f"absorption must be in [0, 1], got {grid[bad]} at index {bad}")
+    return grid
+
+
+def validate_albedo(albedo, shape: tuple[int, ...]) -> np.ndarray:
+    """Check an albedo grid (the absorption grid's ``shape``, RGB in [0, 1]) and return it as a
+    C-contiguous float32 copy."""
+    if hasattr(albedo, "numpy") and not isinstance(albedo, np.ndarray):
+        albedo = albedo.numpy()
+    try:
+        grid = np.array(albedo, dtype=np.float32, order="C", copy=True)
+    except (TypeError, ValueError):
+        raise TypeError(f"albedo must be an array of numbers, got {type(albedo).__name__}") from None
+    if grid.shape != tuple(shape):
+        raise ValueError(f"albedo must have the absorption grid's shape {tuple(shape)}, got {grid.shape}")
+    if not np.all(np.isfinite(grid)):
+        bad = tuple(int(i) for i in np.argwhere(~np.isfinite(grid))[0])
+        raise ValueError(f"albedo must be finite, got {grid[bad]} at index {bad}")
+    if grid.size and (grid.min() < 0.0 or grid.max() > 1.0):
+        bad = tuple(int(i) for i in np.argwhere((grid < 0.0) | (grid > 1.0))[0])
+        raise ValueError(f"albedo must be in [0, 1], got {grid[bad]} at index {bad}")
     return grid
 
 

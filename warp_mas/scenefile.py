@@ -56,7 +56,11 @@ MAX_IMAGE_SIDE = 16384
 
 TOP_KEYS = ("name", "grid", "materials", "objects", "lights", "render", "animation", "camera")
 GRID_KEYS = ("shape", "voxel_size", "origin", "background")
-RENDER_KEYS = ("method", "combine", "samples", "frames")
+RENDER_KEYS = ("method", "combine", "samples", "frames", "bounces")
+#: Keys of a material given as a table, ``name = { absorption = ..., albedo = [r, g, b] }``.
+MATERIAL_TABLE_KEYS = ("absorption", "albedo")
+#: Largest ``[render] bounces`` (as ``warp_mas.interreflection.MAX_BOUNCES``).
+MAX_BOUNCES = 64
 CAMERA_KEYS = ("position", "look_at", "up", "fov_deg", "size")
 
 #: Per shape: (required keys, optional keys), besides ``shape`` and ``material``.
@@ -229,6 +233,12 @@ class _Reader:
             self.fail(key, value, "absorption must be in [0, 1] in every channel")
         return rgb  # type: ignore[return-value]
 
+    def albedo(self, value, key: str) -> tuple[float, float, float]:
+        rgb = self.vector(value, key, 3, "numbers (r, g, b)")
+        if min(rgb) < 0.0 or max(rgb) > 1.0:
+            self.fail(key, value, "albedo must be in [0, 1] in every channel")
+        return rgb  # type: ignore[return-value]
+
     def material(self, value, key: str, materials: Mapping[str, tuple]) -> tuple[float, float, float]:
         if isinstance(value, str):
             if value not in materials:
@@ -273,15 +283,51 @@ def _parse_grid(r: _Reader, data: Mapping):
     return shape, voxel_size, origin
 
 
-def _parse_materials(r: _Reader, data: Mapping) -> dict:
+def _parse_materials(r: _Reader, data: Mapping) -> tuple[dict, dict]:
+    """``(absorption, albedo)``: two dicts from material name to RGB (albedo 0 unless a
+    material table gives one)."""
     materials = dict(BUILTIN_MATERIALS)
+    albedos = {name: (0.0, 0.0, 0.0) for name in BUILTIN_MATERIALS}
     table = r.table(data.get("materials", {}), "materials")
     for name, value in table.items():
         key = f"materials.{name}"
         if name in BUILTIN_MATERIALS:
             r.fail(key, value, f"{name!r} is a built-in material ({list(BUILTIN_MATERIALS[name])}) and cannot be redefined")
-        materials[name] = r.rgb(value, key)
-    return materials
+        if isinstance(value, dict):
+            r.keys(value, key, MATERIAL_TABLE_KEYS, required=("absorption",))
+            absorption = value["absorption"]
+            if isinstance(absorption, str):
+                if absorption not in BUILTIN_MATERIALS:
+                    r.fail(f"{key}.absorption", absorption, f"must be [r, g, b] or a built-in material "
+                                                            f"({', '.join(BUILTIN_MATERIALS)})")
+                materials[name] = BUILTIN_MATERIALS[absorption]
+            else:
+                materials[name] = r.rgb(absorption, f"{key}.absorption")
+            albedos[name] = r.albedo(value["albedo"], f"{key}.albedo") if "albedo" in value else (0.0, 0.0, 0.0)
+        else:
+            materials[name] = r.rgb(value, key)
+            albedos[name] = (0.0, 0.0, 0.0)
+    return materials, albedos
+
+
+def _object_albedo(r: _Reader, obj: Mapping, key: str, albedos: Mapping) -> tuple[float, float, float]:
+    """An object's own ``albedo``, else its named material's, else 0 (an inline absorption)."""
+    if "albedo" in obj:
+        return r.albedo(obj["albedo"], f"{key}.albedo")
+    material = obj.get("material", "opaque")
+    return albedos[material] if isinstance(material, str) else (0.0, 0.0, 0.0)
+
+
+def rasterize_albedo(objects, albedos, shape, background=(0.0, 0.0, 0.0)) -> np.ndarray | None:
+    """Paint each object's albedo over the background's, in order, on the cells it covers
+    (None when every albedo is 0)."""
+    if not any(albedos) and not any(background):
+        return None
+    grid = np.empty(tuple(shape) + (3,), np.float32)
+    grid[...] = background
+    for obj, albedo in zip(objects, albedos):
+        grid[obj.mask(shape)] = albedo
+    return grid
 
 
 def _parse_object(r: _Reader, obj: Mapping, key: str, ndim: int, materials: Mapping):
@@ -292,7 +338,7 @@ def _parse_object(r: _Reader, obj: Mapping, key: str, ndim: int, materials: Mapp
         r.fail(f"{key}.shape", kind, f"is not a {ndim}D shape (the grid is {ndim}D; {ndim}D shapes: "
                                      f"{', '.join(SHAPES_BY_NDIM[ndim])})")
     required, optional = OBJECT_KEYS[kind]
-    r.keys(obj, key, ("shape", "material") + required + optional, required, context=f" for shape {kind!r}")
+    r.keys(obj, key, ("shape", "material", "albedo") + required + optional, required, context=f" for shape {kind!r}")
     material = r.material(obj.get("material", "opaque"), f"{key}.material", materials)
     k = lambda name: f"{key}.{name}"  # noqa: E731
 
@@ -337,9 +383,11 @@ def _parse_object(r: _Reader, obj: Mapping, key: str, ndim: int, materials: Mapp
     return cls(data=data, origin=origin, material=material, source=str(path))
 
 
-def _parse_objects(r: _Reader, data: Mapping, ndim: int, materials: Mapping) -> list:
+def _parse_objects(r: _Reader, data: Mapping, ndim: int, materials: Mapping, albedos: Mapping) -> tuple[list, list]:
+    """The objects, and the albedo of each."""
     entries = r.array_of_tables(data.get("objects", []), "objects")
-    return [_parse_object(r, obj, f"objects[{i}]", ndim, materials) for i, obj in enumerate(entries)]
+    objects = [_parse_object(r, obj, f"objects[{i}]", ndim, materials) for i, obj in enumerate(entries)]
+    return objects, [_object_albedo(r, obj, f"objects[{i}]", albedos) for i, obj in enumerate(entries)]
 
 
 def _inside(point, shape) -> bool:
@@ -490,6 +538,8 @@ def _parse_render(r: _Reader, data: Mapping, tracks: list[dict]) -> dict:
         render["combine"] = r.choice(table["combine"], "render.combine", COMBINES)
     if "samples" in table:
         render["samples"] = r.integer(table["samples"], "render.samples", 1, MAX_SAMPLES)
+    if "bounces" in table:
+        render["bounces"] = r.integer(table["bounces"], "render.bounces", 0, MAX_BOUNCES)
     last = max((kf["frame"] for t in tracks for kf in t["keyframes"]), default=0)
     if "frames" in table:
         frames = r.integer(table["frames"], "render.frames", 1, MAX_FRAMES)
@@ -574,9 +624,11 @@ def parse_scene(data: Mapping, source: str = "<string>", base_dir=None) -> Scene
 
     shape, voxel_size, origin = _parse_grid(r, data)
     ndim = len(shape)
-    materials = _parse_materials(r, data)
+    materials, albedos = _parse_materials(r, data)
     background = r.material(data["grid"].get("background", "empty"), "grid.background", materials)
-    objects = _parse_objects(r, data, ndim, materials)
+    background_name = data["grid"].get("background", "empty")
+    background_albedo = albedos[background_name] if isinstance(background_name, str) else (0.0, 0.0, 0.0)
+    objects, object_albedos = _parse_objects(r, data, ndim, materials, albedos)
     lights = _parse_lights(r, data, shape)
     tracks = _parse_animation(r, data, len(objects), ndim)
     render = _parse_render(r, data, tracks)
@@ -584,9 +636,10 @@ def parse_scene(data: Mapping, source: str = "<string>", base_dir=None) -> Scene
     camera = _parse_camera(r, data, shape)
 
     absorption = rasterize(objects, shape, background)
+    albedo = rasterize_albedo(objects, object_albedos, shape, background_albedo)
     try:
         return Scene(absorption=absorption, lights=lights, voxel_size=voxel_size, origin=origin, name=name,
-                     objects=objects, render=render, animation=tracks, camera=camera)
+                     objects=objects, render=render, animation=tracks, camera=camera, albedo=albedo)
     except (TypeError, ValueError) as exc:  # pragma: no cover - everything is checked above
         raise SceneFileError(f"{source}: {exc}", source) from exc
 
