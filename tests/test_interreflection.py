@@ -276,3 +276,103 @@ def test_bounces_validation():
                      bounces=1, device=DEVICE)
     with pytest.raises(ValueError, match="surface_irradiance needs"):
         wm.propagate(scene, method="bresenham", device=DEVICE).surface_irradiance
+
+
+# ----------------------------------------------------------------------------- scene files, CLI, files
+
+ROOM_TOML = """
+[grid]
+shape = [8, 10, 12]
+
+[materials]
+red = { absorption = "opaque", albedo = [0.6, 0.1, 0.1] }
+fog = { absorption = [0.2, 0.2, 0.2], albedo = [0.9, 0.9, 0.9] }
+plain = [0.5, 0.5, 0.5]
+
+[[objects]]
+shape = "box"
+min = [0, 0, 0]
+max = [1, 10, 12]
+material = "red"
+
+[[objects]]
+shape = "box"
+min = [1, 0, 0]
+max = [8, 10, 1]
+material = "red"
+albedo = [0.0, 0.5, 1.0]
+
+[[objects]]
+shape = "box"
+min = [3, 3, 3]
+max = [4, 4, 4]
+material = "plain"
+
+[[lights]]
+position = [6.5, 5.5, 6.5]
+intensity = 10.0
+falloff = "inverse_square"
+
+[render]
+method = "exact"
+bounces = 1
+"""
+
+
+def test_scene_file_material_tables_and_bounces(tmp_path):
+    scene = wm.loads_scene(ROOM_TOML)
+    assert scene.render["bounces"] == 1
+    np.testing.assert_array_equal(scene.absorption[0, 5, 5], (1, 1, 1))
+    np.testing.assert_allclose(scene.albedo[0, 5, 5], (0.6, 0.1, 0.1))   # the material's albedo
+    np.testing.assert_allclose(scene.albedo[4, 5, 0], (0.0, 0.5, 1.0))   # the object's override
+    np.testing.assert_array_equal(scene.albedo[3, 3, 3], (0, 0, 0))      # plain [r, g, b]: albedo 0
+    result = wm.propagate(scene, device=DEVICE)  # bounces from [render]
+    assert result.bounces == 1 and result.indirect_shading.max() > 0
+    plain = wm.loads_scene(ROOM_TOML.replace("bounces = 1", "bounces = 0"))
+    assert wm.propagate(plain, device=DEVICE).bounces == 0
+    assert wm.loads_scene(ROOM_TOML.replace('red = { absorption = "opaque", albedo = [0.6, 0.1, 0.1] }',
+                                            "red = [1, 1, 1]")).albedo[0, 5, 5].tolist() == [0, 0, 0]
+
+
+@pytest.mark.parametrize("old, new, match", [
+    ("albedo = [0.6, 0.1, 0.1] }", "albedo = [0.6, 1.1, 0.1] }", r"materials\.red\.albedo.*\[0, 1\]"),
+    ('absorption = "opaque", albedo', 'absorption = "glass", albedo', r"materials\.red\.absorption"),
+    ('absorption = "opaque", albedo', 'absorbtion = "opaque", albedo', r"materials\.red"),
+    ("albedo = [0.0, 0.5, 1.0]", "albedo = [0.0, 0.5]", r"objects\[1\]\.albedo"),
+    ("bounces = 1", "bounces = -1", r"render\.bounces"),
+    ("bounces = 1", 'bounces = "two"', r"render\.bounces"),
+])
+def test_scene_file_albedo_errors(old, new, match):
+    assert old in ROOM_TOML
+    with pytest.raises((ValueError, TypeError), match=match):
+        wm.loads_scene(ROOM_TOML.replace(old, new))
+
+
+def test_cli_bounces_and_exr_layers(tmp_path, capsys):
+    from warp_mas.cli import main
+
+    path = tmp_path / "room.toml"
+    path.write_text(ROOM_TOML)
+    assert main(["render", str(path), "-o", str(tmp_path / "out"), "--bounces", "2", "--device", DEVICE]) == 0
+    assert "bounces=2" in capsys.readouterr().out
+    data = wm.read_exr(tmp_path / "out" / "room.exr")
+    assert data.metadata["bounces"] == 2
+    np.testing.assert_allclose(data.direct + data.indirect, data.shading, rtol=1e-6, atol=1e-7)
+    assert data.indirect.max() > 0
+    direct = wm.propagate(wm.load_scene(path), bounces=0, device=DEVICE)
+    np.testing.assert_array_equal(data.direct, direct.shading)
+    # refused before anything is written
+    assert main(["render", str(path), "-o", str(tmp_path / "bad"), "--bounces", "1", "--method", "bresenham"]) == 2
+    assert "needs method='exact'" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()
+
+
+def test_view_shows_albedo_times_face_irradiance():
+    # a camera looking at the red wall (x = 0) from inside the room: the pixel is albedo * E
+    scene = wm.loads_scene(ROOM_TOML)
+    result = wm.propagate(scene, bounces=1, device=DEVICE)
+    camera = wm.Camera(position=(4.5, 5.5, 10.0), look_at=(4.5, 5.5, 0.0), up=(1, 0, 0), fov_deg=2.0, size=(3, 3))
+    image = wm.render_view(scene, result, camera, ambient=0.0, device=DEVICE)
+    want = scene.albedo[4, 5, 0] * result.surface_irradiance[5, 4, 5, 0]  # +x face of cell (4, 5, 0)
+    np.testing.assert_allclose(image[1, 1], want, rtol=1e-5)
+    assert image[1, 1, 2] > image[1, 1, 0]  # the blue-green override, not the red material

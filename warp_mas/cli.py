@@ -85,6 +85,13 @@ def _settings(args, scene):
     return resolve_settings(scene, args.method, args.combine, args.samples)
 
 
+def _bounces(args, scene, method) -> int:
+    """``--bounces`` (default: the scene's ``[render] bounces``), checked before any work."""
+    from .propagate import resolve_bounces
+
+    return resolve_bounces(scene, method, args.bounces)
+
+
 def _preview_2d(shading, exposure: float):
     """A tone-mapped image of a 2D shading, enlarged so that small grids can be seen."""
     from .display import tonemap, upscale_nearest
@@ -105,18 +112,20 @@ def _preview(result, exposure: float):
 def cmd_render(args) -> None:
     scene = _load(args)
     method, combine, samples = _settings(args, scene)
+    bounces = _bounces(args, scene, method)
     outputs = Outputs(_check_outdir(args.outdir))
     stem = Path(args.scene).stem
     n_rays = "every cell" if method == "exact" else "the boundary cells"
     _say(f"{scene.name}: {'x'.join(map(str, scene.shape))} grid, {len(scene.lights)} light(s), "
-         f"method={method}, combine={combine}" + (f", samples={samples}" if method == "exact" else ""))
+         f"method={method}, combine={combine}" + (f", samples={samples}" if method == "exact" else "")
+         + (f", bounces={bounces}" if bounces else ""))
     from .io.exr import write_exr
     from .io.preview import write_png
     from .propagate import propagate
 
     start = time.perf_counter()
     result = propagate(scene, method, combine, samples=samples, device=args.device,
-                       progress=Progress(f"propagating toward {n_rays}"))
+                       progress=Progress(f"propagating toward {n_rays}"), bounces=bounces)
     seconds = time.perf_counter() - start
     _say(f"propagated {result.stats['work']:,} ray steps in {seconds:.3f} s on {result.stats['device']}")
     try:
@@ -126,7 +135,8 @@ def cmd_render(args) -> None:
     except BaseException:
         outputs.rollback()
         raise
-    _say(f"wrote {exr} (linear HDR shading, {len(scene.lights)} per-light layer(s))")
+    _say(f"wrote {exr} (linear HDR shading, {len(scene.lights)} per-light layer(s)"
+         + (", direct and indirect layers)" if bounces else ")"))
     _say(f"wrote {png} (tone-mapped preview)")
     _say(f"done in {time.perf_counter() - start:.3f} s")
 
@@ -185,6 +195,7 @@ def cmd_view(args) -> None:
     if scene.ndim != 3:
         raise CommandError(f"view needs a 3D scene; {args.scene} is {scene.ndim}D with shape {scene.shape}")
     method, combine, samples = _settings(args, scene)
+    bounces = _bounces(args, scene, method)
     outputs = Outputs(_check_outdir(args.outdir))
     stem = Path(args.scene).stem
     from .display import tonemap
@@ -195,7 +206,8 @@ def cmd_view(args) -> None:
 
     camera = Camera.from_scene(scene)
     start = time.perf_counter()
-    result = propagate(scene, method, combine, samples=samples, device=args.device, progress=Progress("propagating"))
+    result = propagate(scene, method, combine, samples=samples, device=args.device, progress=Progress("propagating"),
+                       bounces=bounces)
     t1 = time.perf_counter()
     image = render_view(scene, result, camera, device=args.device)
     t2 = time.perf_counter()
@@ -228,8 +240,13 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--device", default=None, help="Warp device, e.g. cpu or cuda:0 (default: Warp's default)")
         p.add_argument("--exposure", type=float, default=0.0, help="preview exposure in stops")
 
+    def bounces(p):
+        p.add_argument("--bounces", type=int, help="orders of diffuse reflection (needs --method exact and "
+                                                   "physical falloff; default: the scene's [render] bounces, else 0)")
+
     p = sub.add_parser("render", help="propagate a scene; write EXR and a PNG preview")
     common(p)
+    bounces(p)
     p.set_defaults(func=cmd_render)
     p = sub.add_parser("compare", help="shadow mapping, shadow volumes and ray casting side by side (2D)")
     common(p)
@@ -241,6 +258,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_animate)
     p = sub.add_parser("view", help="render a 3D scene from its [camera]")
     common(p)
+    bounces(p)
     p.set_defaults(func=cmd_view)
     return parser
 

@@ -9,6 +9,9 @@ Layout (see ``docs/exr-layout.md`` for the measurements behind it):
 * **3D** results: a multi-part file with one part per z-slice, named ``slice0000``,
   ``slice0001``, ... in increasing ``z``; each part holds the same channels as a 2D file for
   its ``(ny, nx)`` slice, and the integer attribute ``warpmas_slice``.
+* With diffuse interreflection (``propagate(..., bounces=N)``, ``N >= 1``) every part also
+  holds the layers ``direct`` and ``indirect`` (``direct.R`` ...): the direct light and the
+  reflected light, which add up to the default layer; ``warpmas_bounces`` says ``N``.
 
 Every part carries the metadata as header attributes named ``warpmas_*``: ints and strings as
 they are, the shape as a V2i/V3i, the origin as a V2d/V3d (exact doubles), and the voxel size and
@@ -83,6 +86,9 @@ class ExrData:
     shading: np.ndarray
     per_light: np.ndarray | None
     metadata: dict = field(default_factory=dict)
+    #: the ``direct`` and ``indirect`` layers (files of results with bounces), else None
+    direct: np.ndarray | None = None
+    indirect: np.ndarray | None = None
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -221,8 +227,27 @@ def _pixels(array: np.ndarray, half: bool) -> np.ndarray:
     return np.ascontiguousarray(array, dtype=np.float32)
 
 
-def _channels(shading: np.ndarray, per_light: np.ndarray | None, half: bool) -> dict:
+#: The layers of a result with bounces, and the Result attributes they come from.
+BOUNCE_LAYERS = {"direct": "direct_shading", "indirect": "indirect_shading"}
+
+
+def _bounce_layers(result, shape: tuple[int, ...]) -> dict | None:
+    """``{"direct": ..., "indirect": ...}`` for a result with bounces, else None."""
+    if not getattr(result, "bounces", 0):
+        return None
+    out = {}
+    for layer, attr in BOUNCE_LAYERS.items():
+        value = np.asarray(getattr(result, attr))
+        if value.shape != shape:
+            raise ValueError(f"result.{attr} must have shape {shape}, got {value.shape}")
+        out[layer] = np.ascontiguousarray(value, dtype=np.float32)
+    return out
+
+
+def _channels(shading: np.ndarray, per_light: np.ndarray | None, half: bool, extra: dict | None = None) -> dict:
     channels = {"RGB": _pixels(shading, half)}
+    for name, value in (extra or {}).items():
+        channels[name] = _pixels(value, half)
     if per_light is not None:
         width = max(3, len(str(per_light.shape[0] - 1)))
         for k in range(per_light.shape[0]):
@@ -280,19 +305,23 @@ def write_exr(path, result, *, per_light: bool | None = None, half: bool = False
     shading = _shading_array(result)
     grid = shading.shape[:-1]
     layers = _per_light_array(result, shading.shape) if per_light else None
+    bounced = _bounce_layers(result, shading.shape)
     meta = _metadata(result, grid, None if layers is None else layers.shape[0])
+    if bounced is not None:
+        meta["bounces"] = int(result.bounces)
 
     if len(grid) == 2:
         meta["layout"] = "single"
         attrs = _header_attributes(meta)
-        exr = OpenEXR.File(_part_header(attrs, compression), _channels(shading, layers, half))
+        exr = OpenEXR.File(_part_header(attrs, compression), _channels(shading, layers, half, bounced))
     else:
         meta["layout"] = "slices"
         attrs = _header_attributes(meta)
         width = max(4, len(str(grid[0] - 1)))
         parts = []
         for z in range(grid[0]):
-            channels = _channels(shading[z], None if layers is None else layers[:, z], half)
+            channels = _channels(shading[z], None if layers is None else layers[:, z], half,
+                                 None if bounced is None else {k: v[z] for k, v in bounced.items()})
             header = _part_header(attrs, compression, {PREFIX + "slice": z})
             parts.append(OpenEXR.Part(header, channels, f"slice{z:0{width}d}"))
         exr = OpenEXR.File(parts)
@@ -416,6 +445,8 @@ def read_exr(path) -> ExrData:
 
         order = sorted(range(len(parts)), key=slice_index)
         read = [_layers(parts[k].channels, f"{path} part {names[k]!r}") for k in order]
+        bounce = {name: np.stack([_bounce_layer(parts[k].channels, name) for k in order])
+                  for name in BOUNCE_LAYERS if name in parts[order[0]].channels}
         shading = np.ascontiguousarray(np.stack([r[0] for r in read]))
         counts = {len(r[1]) for r in read}
         if len(counts) != 1:
@@ -429,6 +460,7 @@ def read_exr(path) -> ExrData:
             raise ValueError(f"{path} has {len(parts)} parts that are not named slice0000, slice0001, ...; "
                              f"cannot tell which holds the shading")
         rgb, layers, half = _layers(parts[0].channels, str(path))
+        bounce = {name: _bounce_layer(parts[0].channels, name) for name in BOUNCE_LAYERS if name in parts[0].channels}
         shading = np.ascontiguousarray(rgb)
         per_light = np.ascontiguousarray(np.stack(layers)) if layers else None
         meta.setdefault("layout", "single")
@@ -436,4 +468,9 @@ def read_exr(path) -> ExrData:
     meta["half"] = bool(half)
     if "shape" in meta and tuple(meta["shape"]) != shading.shape[:-1]:
         raise ValueError(f"{path}: metadata says shape {meta['shape']} but the pixels have shape {shading.shape[:-1]}")
-    return ExrData(shading=shading, per_light=per_light, metadata=meta)
+    return ExrData(shading=shading, per_light=per_light, metadata=meta,
+                   direct=bounce.get("direct"), indirect=bounce.get("indirect"))
+
+
+def _bounce_layer(channels: dict, name: str) -> np.ndarray:
+    return np.ascontiguousarray(channels[name].pixels[..., :3], dtype=np.float32)

@@ -15,6 +15,11 @@ of the ray inside it. Per cell, by its absorption ``a`` (RGB, per cell length):
   and ``l`` the unit direction from the hit point to the mean of the light positions, plus a
   constant, unshadowed fill light: ``level`` is the mean shading (RGB) of the cells that are not
   surfaces, so the fill follows the scene's light units and faces in shadow stay readable.
+  When the scene has an ``albedo`` and the result a ``surface_irradiance`` (method ``"exact"``
+  with physical falloff, any number of bounces), the hit face shows its own light instead:
+  ``albedo * E`` (``pi`` times its Lambertian outgoing radiance), with ``E`` the irradiance on
+  that face, direct plus reflected, so walls tint what they light (colour bleeding); the
+  ambient fill is added as before.
 * *semi-opaque* (anything else): an absorbing, lit medium. Extinction per channel
   ``sigma = -ln(1 - a)`` (a huge finite value for a channel with ``a = 1``), segment
   transmittance ``T_seg = exp(-sigma * l)``. Its scattering is grey: ``sigma_s = albedo *
@@ -131,6 +136,8 @@ def inside(c0: int, c1: int, c2: int, shape: wp.vec3i) -> bool:
 def render_view_kernel(
     absorption: wp.array3d(dtype=wp.vec3),
     shading: wp.array3d(dtype=wp.vec3),
+    exitance: wp.array4d(dtype=wp.vec3),
+    use_exitance: int,
     box_lo: wp.vec3i,
     box_hi: wp.vec3i,
     eye: wp.vec3,
@@ -212,7 +219,15 @@ def render_view_kernel(
                         ndl = float(0.0)
                         if wp.length(to_light) > 0.0:
                             ndl = wp.max(wp.dot(n, wp.normalize(to_light)), 0.0)
-                        radiance += wp.cw_mul(trans, s * ndl + ambient)
+                        lit = s * ndl
+                        if use_exitance == 1 and hit_axis >= 0 and inside(f0, f1, f2, shape):
+                            # face index: axis order, minus side then plus side
+                            face = 2 * hit_axis
+                            if (hit_axis == 0 and step0 < 0) or (hit_axis == 1 and step1 < 0) or (
+                                    hit_axis == 2 and step2 < 0):
+                                face = face + 1
+                            lit = exitance[face, c0, c1, c2]
+                        radiance += wp.cw_mul(trans, lit + ambient)
                         trans = wp.vec3(0.0)
                         break
                     # Semi-opaque medium: exact emission-absorption over the segment.
@@ -320,6 +335,19 @@ def _check_threshold(opaque_threshold) -> float:
     return value
 
 
+def _exitance_of(scene: Scene, result) -> np.ndarray | None:
+    """``albedo * surface_irradiance`` per face ``(6, nz, ny, nx, 3)``, or None when the scene
+    has no albedo or the result no surface irradiance (a shading array, Bresenham, falloff
+    without physical units)."""
+    if getattr(scene, "albedo", None) is None or not isinstance(result, Result):
+        return None
+    try:
+        irradiance = result.surface_irradiance
+    except ValueError:
+        return None
+    return np.ascontiguousarray(irradiance * scene.albedo[None], dtype=np.float32)
+
+
 class ViewRenderer:
     """A 3D scene and its shading uploaded to a device once, for rendering many views.
 
@@ -344,6 +372,11 @@ class ViewRenderer:
                       else np.zeros(3))
         self.absorption = wp.array(scene.absorption, dtype=wp.vec3, device=self.device)
         self.shading = wp.array(shading, dtype=wp.vec3, device=self.device)
+        exitance = _exitance_of(scene, result)
+        self.use_exitance = int(exitance is not None)
+        if exitance is None:
+            exitance = np.zeros((1, 1, 1, 1, 3), np.float32)
+        self.exitance = wp.array(exitance, dtype=wp.vec3, device=self.device)
 
     def launch(self, camera: Camera, image: wp.array, *, background="sky", exposure: float = 1.0,
                ambient: float = 0.1, albedo: float = 0.5) -> wp.array:
@@ -359,7 +392,8 @@ class ViewRenderer:
             render_view_kernel,
             dim=camera.size,
             inputs=[
-                self.absorption, self.shading, wp.vec3i(*self.box_lo), wp.vec3i(*self.box_hi),
+                self.absorption, self.shading, self.exitance, self.use_exitance,
+                wp.vec3i(*self.box_lo), wp.vec3i(*self.box_hi),
                 wp.vec3(*camera.position), wp.vec3(*forward), wp.vec3(*right), wp.vec3(*up),
                 float(np.tan(np.radians(camera.fov_deg) * 0.5)), float(camera.aspect), wp.vec3(*self.light),
                 self.opaque_threshold, wp.vec3(*(ambient * self.level)), albedo, exposure,
