@@ -3,7 +3,7 @@
     python benchmarks/run.py --quick          # under about two minutes on one CPU core
     python benchmarks/run.py                  # every case, 256^3 included
     python benchmarks/run.py --only propagate # one group: propagate, breakdown, 3d, gradients,
-                                              # incremental, render
+                                              # incremental, render, interreflection
 
 Propagation rows: ``case``, ``impl`` (reference, numpy, warp-cpu, warp-cuda where a GPU exists;
 ``warp-cpu`` is the whole ``wm.propagate`` with shading and copies back, ``warp-cpu-blackboard``
@@ -222,6 +222,7 @@ GROUPS = {
     "gradients": lambda quick: bench_module("bench_gradients", quick),
     "incremental": lambda quick: bench_module("bench_incremental", quick),
     "render": lambda quick: bench_module("bench_render", quick),
+    "interreflection": lambda quick: bench_module("bench_interreflection", quick),
 }
 
 

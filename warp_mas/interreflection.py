@@ -35,9 +35,15 @@ from .kernels import interreflection as ki
 #: instead of taken from its centre (see ``kernels.interreflection``).
 NEAR = 4.0
 
-#: Opening criterion of the face tree: a node of faces stands for them all when
-#: ``THETA * distance > radius`` (0: every face on its own, the reference).
+#: Opening criterion of the face tree for large scenes: a node of faces stands for them all
+#: when ``THETA * distance > radius``. Measured in a 32^3 Cornell box against every face on
+#: its own: 12x faster, 1.8% rms error (relative to the mean); but light that enters a room
+#: only through a doorway was off by 19% in the mean (one visibility segment per cluster).
 THETA = 0.3
+
+#: By default every face is gathered on its own (theta 0, the reference discretisation)
+#: while faces x receivers stays below this; above it, the face tree with ``THETA``.
+PAIR_BUDGET = 3.0e7
 
 #: Upper limit of ``bounces``: each bounce costs one face-to-face transport.
 MAX_BOUNCES = 64
@@ -208,12 +214,15 @@ class Transport:
                  near: float | None = None, theta: float | None = None):
         self.dscene = dscene
         self.near = float(NEAR if near is None else near)
-        self.theta = float(THETA if theta is None else theta)
         self.device = dscene.device
         self.ndim = dscene.ndim
         self.power = 2 if self.ndim == 3 else 1
         self.surfaces = surface_faces(absorption, albedo)
         s = self.surfaces
+        n_open = int((absorption < 1.0).any(axis=-1).sum())
+        if theta is None:
+            theta = 0.0 if s.count * float(s.count + n_open) <= PAIR_BUDGET else THETA
+        self.theta = float(theta)
         self.centres = wp.array(s.centres, dtype=wp.vec3, device=self.device)
         self.normals = wp.array(s.normals, dtype=wp.vec3, device=self.device)
         self.masks = wp.array(s.masks, dtype=wp.vec3, device=self.device)
@@ -332,11 +341,22 @@ def surface_irradiance(scene, device=None, weights=None) -> np.ndarray:
     return transport.surfaces.scatter(np.tensordot(w, direct, axes=1))
 
 
-def add_bounces(result, scene, dscene: DeviceScene, bounces: int, weight: float):
+def check_theta(theta) -> float | None:
+    """``cluster_theta`` as a float in ``[0, 1]`` (None: the default ``THETA``)."""
+    if theta is None:
+        return None
+    if isinstance(theta, bool) or not isinstance(theta, (int, float, np.integer, np.floating)):
+        raise TypeError(f"cluster_theta must be a number, got {theta!r}")
+    if not 0.0 <= float(theta) <= 1.0:
+        raise ValueError(f"cluster_theta must be in [0, 1], got {theta!r}")
+    return float(theta)
+
+
+def add_bounces(result, scene, dscene: DeviceScene, bounces: int, weight: float, theta: float | None = None):
     """Add ``bounces`` orders of reflection to a direct-light ``result`` in place: ``shading``
     and ``per_light`` gain the reflected fluence, and ``surface_irradiance``,
     ``direct_shading``, ``indirect_shading``, ``surface_irradiance_direct`` are set."""
-    transport = Transport(dscene, scene.absorption, grid_albedo(scene))
+    transport = Transport(dscene, scene.absorption, grid_albedo(scene), theta=check_theta(theta))
     direct = transport.direct()
     n_lights = dscene.n_lights
     grid = dscene.grid
@@ -362,6 +382,7 @@ def add_bounces(result, scene, dscene: DeviceScene, bounces: int, weight: float)
     result.surface_irradiance = transport.surfaces.scatter(faces_total)
     result.surface_irradiance_direct = transport.surfaces.scatter(faces_direct)
     result.bounces = bounces
+    result.cluster_theta = transport.theta  # what was used (stats["cluster_theta"])
     result.device_shading = wp.array(result.shading.reshape(-1, 3), dtype=wp.vec3, device=dscene.device)
     if result.per_light is not None:
         result.device_per_light = wp.array(result.per_light.reshape(n_lights, -1, 3), dtype=wp.vec3,

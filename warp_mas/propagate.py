@@ -209,7 +209,8 @@ def propagate_combined(dscene: DeviceScene, method: str, combine: str, samples: 
 
 
 def propagate(scene: Scene, method: str | None = None, combine: str | None = None, *, samples: int | None = None,
-              device=None, per_light: bool = True, progress=None, bounces: int | None = None) -> Result:
+              device=None, per_light: bool = True, progress=None, bounces: int | None = None,
+              cluster_theta: float | None = None) -> Result:
     """Propagate every light through the scene and compute its shading.
 
     Parameters
@@ -243,6 +244,12 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
         ``[render]`` setting, else 0 (direct light only, exactly as without it). Needs
         ``method="exact"`` and physical units: ``falloff="inverse_square"`` in 3D,
         ``"inverse"`` (flatland) in 2D.
+    cluster_theta : float, optional
+        With bounces: how coarsely distant surfaces are grouped (the opening criterion of the
+        face tree): 0 carries the light of every face on its own (the reference, cost ~ faces
+        x cells); larger is faster and rougher. Default: 0 while faces x (faces + cells) is
+        below ``interreflection.PAIR_BUDGET``, else ``interreflection.THETA`` (0.3); the value
+        used is ``result.stats["cluster_theta"]``.
 
     Returns
     -------
@@ -252,6 +259,10 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
     """
     method, combine, samples = resolve_settings(scene, method, combine, samples)
     bounces = resolve_bounces(scene, method, bounces)
+    if cluster_theta is not None:
+        from .interreflection import check_theta
+
+        cluster_theta = check_theta(cluster_theta)
     if not isinstance(per_light, bool):
         raise TypeError(f"per_light must be True or False, got {per_light!r}")
     start = time.perf_counter()
@@ -275,8 +286,10 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
     if bounces:
         from .interreflection import add_bounces
 
-        add_bounces(result, scene, dscene, bounces, weight)
+        add_bounces(result, scene, dscene, bounces, weight, theta=cluster_theta)
     result.stats = {"seconds": time.perf_counter() - start, "work": work, "full": True, "device": str(dscene.device)}
+    if bounces:
+        result.stats["cluster_theta"] = result.cluster_theta
     return result
 
 
