@@ -376,3 +376,46 @@ def test_view_shows_albedo_times_face_irradiance():
     want = scene.albedo[4, 5, 0] * result.surface_irradiance[5, 4, 5, 0]  # +x face of cell (4, 5, 0)
     np.testing.assert_allclose(image[1, 1], want, rtol=1e-5)
     assert image[1, 1, 2] > image[1, 1, 0]  # the blue-green override, not the red material
+
+
+# ----------------------------------------------------------------------------- gradients
+
+
+def test_vjp_with_bounces_matches_finite_differences():
+    # a small room with a semi-opaque slab; L = sum(cot * shading) with two bounces; central
+    # differences in float64 of the float32 forward (steps chosen well above its rounding)
+    scene = small_room()
+    scene = scene.replace(absorption=scene.absorption[:8, :10, :12], albedo=scene.albedo[:8, :10, :12],
+                          lights=[wm.PointLight((6.5, 5.3, 7.1), intensity=50.0, falloff="inverse_square")])
+    a = scene.absorption.copy()
+    a[-1], a[:, :, -1], a[:, -1] = 1, 1, 1  # close the cut room
+    al = scene.albedo.copy()
+    al[a.min(axis=-1) >= 1] = np.maximum(al[a.min(axis=-1) >= 1], 0.4)
+    scene = scene.replace(absorption=a, albedo=al)
+    rng = np.random.default_rng(3)
+    cot = rng.uniform(0.0, 1.0, scene.absorption.shape).astype(np.float32)
+    grads = wm.vjp(scene, cot, method="exact", bounces=2, device=DEVICE)
+
+    def loss(s):
+        r = wm.propagate(s, method="exact", bounces=2, cluster_theta=0.0, device=DEVICE)
+        return float(np.sum(cot.astype(np.float64) * r.shading))
+
+    for cell in [(0, 4, 5), (3, 4, 0)]:  # floor, red wall
+        for c in range(3):
+            h = 0.05
+            up, down = scene.albedo.copy(), scene.albedo.copy()
+            up[cell + (c,)] += h
+            down[cell + (c,)] -= h
+            fd = (loss(scene.replace(albedo=up)) - loss(scene.replace(albedo=down))) / (2 * h)
+            np.testing.assert_allclose(grads["albedo"][cell + (c,)], fd, rtol=1e-3, atol=1e-4)
+    for cell in [(6, 3, 9), (2, 3, 3)]:  # in the slab (reflected light crosses it), open air
+        for c in range(3):
+            h = 0.02 if scene.absorption[cell + (c,)] > 0.05 else 0.01
+            up, down = scene.absorption.copy(), scene.absorption.copy()
+            up[cell + (c,)] += h
+            down[cell + (c,)] = max(0.0, down[cell + (c,)] - h)
+            step = up[cell + (c,)] - down[cell + (c,)]
+            fd = (loss(scene.replace(absorption=up)) - loss(scene.replace(absorption=down))) / step
+            np.testing.assert_allclose(grads["absorption"][cell + (c,)], fd, rtol=0.03, atol=1e-3)
+    with pytest.raises(ValueError, match="per_light_cotangent is not supported"):
+        wm.vjp(scene, cot, method="exact", bounces=1, per_light_cotangent=cot[None], device=DEVICE)

@@ -351,7 +351,7 @@ def _as_cotangent(value, shape: tuple[int, ...], name: str) -> np.ndarray:
 
 
 def vjp(scene: Scene, cotangent, method=None, combine=None, *, samples=None, device=None,
-        per_light_cotangent=None) -> dict:
+        per_light_cotangent=None, bounces=None) -> dict:
     """Gradients of ``L = sum(cotangent * shading) + sum(per_light_cotangent * per_light)``.
 
     Parameters
@@ -363,6 +363,11 @@ def vjp(scene: Scene, cotangent, method=None, combine=None, *, samples=None, dev
         As for ``warp_mas.propagate``.
     per_light_cotangent : array_like, shape ``(n_lights,) + grid + (3,)``, optional
         Weight of each per-light shading value.
+    bounces : int, optional
+        Orders of diffuse reflection in ``shading`` (as for ``propagate``; default the scene's
+        ``[render]`` setting, else 0). With bounces the result also has ``"albedo"``, and the
+        reflected light's gradients (through every bounce, every face on its own:
+        ``cluster_theta=0``) are added; ``per_light_cotangent`` is then refused.
 
     Returns
     -------
@@ -379,10 +384,16 @@ def vjp(scene: Scene, cotangent, method=None, combine=None, *, samples=None, dev
     ``docs/gradients.md``.
     """
     method, combine, samples = resolve_settings(scene, method, combine, samples)
+    from .propagate import resolve_bounces
+
+    bounces = resolve_bounces(scene, method, bounces)
     grid = scene.shape
     cot = _as_cotangent(cotangent, grid + (3,), "cotangent")
     plc = None
     if per_light_cotangent is not None:
+        if bounces:
+            raise ValueError(f"per_light_cotangent is not supported with bounces={bounces!r}; weight the "
+                             f"combined shading (cotangent) instead")
         plc = _as_cotangent(per_light_cotangent, (len(scene.lights),) + grid + (3,), "per_light_cotangent")
     engine = DifferentiablePropagation(scene, method, combine, samples=samples, device=device)
     dev, n, nl = engine.device, engine.n_cells, engine.n_lights
@@ -403,4 +414,11 @@ def vjp(scene: Scene, cotangent, method=None, combine=None, *, samples=None, dev
     }
     if position is not None:
         out["position"] = position[:, 3 - scene.ndim:]
+    if bounces:
+        from .interreflection import bounce_vjp
+
+        weight = 1.0 / len(scene.lights) if combine == "mean" else 1.0
+        reflected = bounce_vjp(scene, cot, bounces, weight, device=device)
+        out["absorption"] = out["absorption"] + reflected["absorption"]
+        out["albedo"] = reflected["albedo"]
     return out

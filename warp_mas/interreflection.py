@@ -26,7 +26,7 @@ from numbers import Integral
 import numpy as np
 import warp as wp
 
-from .device_scene import DeviceScene, absorbing_box, extinction_of, make_bricks
+from .device_scene import DeviceScene, extinction_of, make_bricks
 from .face_tree import build_face_tree
 from .rays import volume_shape
 from .kernels import interreflection as ki
@@ -202,9 +202,11 @@ def surface_medium(dscene: DeviceScene, absorption: np.ndarray):
     trimmed[window] = lifted[window]
     flat = trimmed.reshape(-1, 3)
     sigma = wp.array(extinction_of(flat), dtype=wp.vec3, device=dscene.device)
-    box_lo, box_hi = absorbing_box(trimmed.reshape(absorption.shape))
+    # the march is not clipped to the (smaller) box of the trimmed cells: a segment that
+    # enters a clip box through a corner can start its walk one cell off (measured: 5e-4 of the
+    # reflected light moved when one empty cell got a = 1e-6); the empty bricks do the skipping
     bricks = make_bricks(sigma, dscene.shape3, dscene.device)
-    return [sigma, dscene.shape_vec, wp.vec3i(*box_lo), wp.vec3i(*box_hi), bricks]
+    return [sigma, dscene.shape_vec, wp.vec3i(0, 0, 0), wp.vec3i(*dscene.shape3), bricks]
 
 
 class Transport:
@@ -392,3 +394,64 @@ def add_bounces(result, scene, dscene: DeviceScene, bounces: int, weight: float,
 
 __all__ = ["MAX_BOUNCES", "Surfaces", "Transport", "surface_faces", "interreflect", "add_bounces",
            "surface_irradiance", "check_bounces", "check_physical"]
+
+
+def bounce_vjp(scene, cotangent: np.ndarray, bounces: int, weight: float, device=None) -> dict:
+    """Gradients of ``sum(cotangent * indirect_shading)`` for ``bounces`` orders of reflection
+    (every face on its own, theta 0: the transports are then linear in the radiance and their
+    adjoints are ``kernels.interreflection_adjoint``).
+
+    Returns ``{"absorption": ..., "albedo": ...}``, float32 ``grid + (3,)``; the absorption
+    gradient is 0 at opaque cells (as for the direct light).
+    """
+    from .kernels import interreflection_adjoint as ka
+
+    dscene = DeviceScene(scene, device)
+    dev = dscene.device
+    transport = Transport(dscene, scene.absorption, grid_albedo(scene), theta=0.0)
+    s = transport.surfaces
+    n_faces = s.count
+    grid = dscene.grid
+    grad_sigma = wp.zeros(dscene.n_cells, dtype=wp.vec3, device=dev)
+    grad_albedo_faces = np.zeros((n_faces, 3), np.float64)
+    if n_faces and len(transport.cell_ids_np):
+        w = np.full(dscene.n_lights, weight, np.float32)
+        direct = transport.direct()
+        e = [np.tensordot(w, direct, axes=1)[None]]
+        radiance = []
+        for _ in range(bounces):
+            radiance.append(transport.radiance(e[-1]))
+            e.append(transport.to_faces(radiance[-1]))
+        total = np.sum(radiance, axis=0).astype(np.float32)
+        as_dev = lambda a: wp.array(np.ascontiguousarray(a, np.float32), dtype=wp.vec3, device=dev)  # noqa: E731
+        cot = np.asarray(cotangent, np.float32).reshape(-1, 3)[transport.cell_ids_np][None]
+        g_total = wp.zeros((1, n_faces), dtype=wp.vec3, device=dev)
+        launch(ka.faces_to_cells_adjoint, n_faces,
+               transport.medium + [transport.centres, transport.normals, as_dev(total), transport.cell_ids,
+                                   transport.cell_masks, as_dev(cot), transport.power, transport.near],
+               [g_total, grad_sigma], dev)
+        g_total = g_total.numpy().astype(np.float64)
+        g_e = np.zeros_like(g_total)
+        norm = LAMBERT_NORM[transport.ndim]
+        for k in range(bounces, 0, -1):
+            g_l = g_total.copy()
+            if np.any(g_e):
+                g_from_e = wp.zeros((1, n_faces), dtype=wp.vec3, device=dev)
+                launch(ka.faces_to_faces_adjoint, n_faces,
+                       transport.medium + [transport.centres, transport.normals, transport.masks,
+                                           as_dev(radiance[k - 1]), as_dev(g_e), transport.power, transport.near],
+                       [g_from_e, grad_sigma], dev)
+                g_l += g_from_e.numpy()
+            grad_albedo_faces += g_l[0] * e[k - 1][0] / norm
+            g_e = g_l * (s.albedo / norm)[None]
+        g_lights = as_dev(np.repeat((g_e * weight).astype(np.float32), dscene.n_lights, axis=0))
+        launch(ka.light_to_faces_adjoint, (dscene.n_lights, n_faces),
+               _medium(dscene) + [dscene.light_positions, dscene.light_radiance, transport.centres, transport.normals,
+                                  transport.masks, transport.power, g_lights], [grad_sigma], dev)
+    a = scene.absorption.reshape(-1, 3).astype(np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        grad_a = np.where(a < 1.0, grad_sigma.numpy() / (1.0 - a), 0.0)
+    grad_albedo = np.zeros((dscene.n_cells, 3), np.float64)
+    np.add.at(grad_albedo, s.cells, grad_albedo_faces * s.masks)
+    return {"absorption": grad_a.reshape(grid + (3,)).astype(np.float32),
+            "albedo": grad_albedo.reshape(grid + (3,)).astype(np.float32)}
