@@ -419,3 +419,20 @@ def test_vjp_with_bounces_matches_finite_differences():
             np.testing.assert_allclose(grads["absorption"][cell + (c,)], fd, rtol=0.03, atol=1e-3)
     with pytest.raises(ValueError, match="per_light_cotangent is not supported"):
         wm.vjp(scene, cot, method="exact", bounces=1, per_light_cotangent=cot[None], device=DEVICE)
+
+
+def test_several_lights_combine_their_totals():
+    # combine applies to each light's total: shading = mean (or sum) of per_light, each light's
+    # per_light is its direct plus its own reflected light, and per_light=False agrees
+    base = small_room()
+    lights = [base.lights[0], wm.PointLight((3.5, 10.5, 12.5), intensity=20.0, color=(1, 0.5, 0.2),
+                                            falloff="inverse_square")]
+    scene = base.replace(lights=lights)
+    for combine, weight in (("mean", 0.5), ("sum", 1.0)):
+        both = wm.propagate(scene, method="exact", combine=combine, bounces=1, device=DEVICE)
+        np.testing.assert_allclose(both.shading, weight * both.per_light.sum(axis=0), rtol=1e-5, atol=1e-6)
+        one = wm.propagate(base.replace(lights=lights[1:]), method="exact", bounces=1, device=DEVICE)
+        np.testing.assert_allclose(both.per_light[1], one.shading, rtol=1e-5, atol=1e-6)
+        combined = wm.propagate(scene, method="exact", combine=combine, bounces=1, per_light=False, device=DEVICE)
+        np.testing.assert_allclose(combined.shading, both.shading, rtol=1e-5, atol=1e-6)
+        assert combined.per_light is None
