@@ -3,9 +3,8 @@
     python benchmarks/run.py --quick          # a few minutes on a 2-core CPU machine
     python benchmarks/run.py                  # every case, 256^3 included
     python benchmarks/run.py --only propagate # one group: propagate, breakdown, 3d, gradients,
-                                              # incremental, render, startup,
-
-                                              # distributed
+                                              # incremental, render, startup, distributed,
+                                              # interreflection
 
 Propagation rows: ``case``, ``impl`` (reference, numpy, warp-cpu, warp-cuda where a GPU exists;
 ``warp-cpu`` is the whole ``wm.propagate`` with shading and copies back, ``warp-cpu-blackboard``
@@ -213,6 +212,7 @@ GROUPS = {
     "render": lambda quick: bench_module("bench_render", quick),
     "startup": lambda quick: bench_module("bench_startup", quick),
     "distributed": lambda quick: bench_module("bench_distributed", quick),
+    "interreflection": lambda quick: bench_module("bench_interreflection", quick),
 }
 
 

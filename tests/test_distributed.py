@@ -252,7 +252,9 @@ def test_frames_on_the_cluster_equal_a_local_run(client, tmp_path, method):
     remote = wmd.animate_on(client, scene, tmp_path / "remote", method=method, device=DEVICE, chunk_frames=3,
                             piece_bytes=1, progress=lines.append)
     assert [r["frame"] for r in remote] == list(range(8))
-    assert [r["full"] for r in remote] == [k % 3 == 0 for k in range(8)]  # one full run per chunk, no more
+    # every chunk starts with a full run; a piece that the scheduler moves off its chunk's worker
+    # (it may, under load) starts with one too, so only the chunk starts are certain
+    assert all(remote[k]["full"] for k in (0, 3, 6)) and not all(r["full"] for r in remote)
     assert [l.split(":")[0] for l in lines] == [f"frame {k:4d}" for k in range(8)]  # in frame order
     for a, b in zip(local, remote):
         assert b["exr"] == str(tmp_path / "remote" / f"sliding_{b['frame']:04d}.exr")

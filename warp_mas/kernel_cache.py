@@ -20,6 +20,7 @@ TASK_MODULES = {
     "exact": ("warp_mas.kernels.exact", "warp_mas.kernels.shading"),
     "incremental": ("warp_mas.kernels.affected",),
     "view": ("warp_mas.render.view",),
+    "interreflection": ("warp_mas.kernels.interreflection",),
 }
 
 COMPILE_MESSAGE = "compiling Warp kernels (first run only)"

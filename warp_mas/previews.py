@@ -15,9 +15,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from .display import PREVIEW_CURVE, PREVIEW_GAMMA, PREVIEW_MIN_SIZE, picture, resolve_exposure, to_uint8, tonemap
+from .display import (PREVIEW_CURVE, PREVIEW_GAMMA, PREVIEW_MIN_SIZE, auto_exposure, picture, resolve_exposure, to_uint8,
+                      tonemap)
 
 __all__ = ["shading_picture", "shading_exposure", "camera_view", "view_picture", "difference_picture"]
+
+
+#: The percentile of the view's brightest channel that an image-metered exposure (lights with a
+#: falloff) shows at paper white.
+IMAGE_METER_PERCENTILE = 90.0
 
 
 def _free_cells(absorption: np.ndarray) -> np.ndarray:
@@ -75,6 +81,9 @@ def camera_view(scene, result, *, exposure="auto", samples: int | None = None, c
     The exposure (``"auto"``) shows the lit level of the cells that are not opaque (their
     shading's high percentile, :func:`warp_mas.display.auto_exposure`) at
     :data:`~warp_mas.display.PAPER_WHITE`: a white surface facing the light is a light white.
+    With a falloff (physical units) the image itself is metered instead: the high percentile of
+    an unexposed one-ray-per-pixel view over black, at :data:`IMAGE_METER_PERCENTILE` (a
+    photographer's exposure for the room, letting a hot spot next to a light clip).
     It scales the scene's radiance, not the sky behind it.
 
     Returns
@@ -91,7 +100,15 @@ def camera_view(scene, result, *, exposure="auto", samples: int | None = None, c
 
     camera = Camera.from_scene(scene) if camera is None else camera
     shading = result.shading if hasattr(result, "shading") else np.asarray(result)
-    stops = resolve_exposure(shading, exposure, mask=np.asarray(scene.absorption).min(axis=-1) < 1.0)
+    if exposure == "auto" and any(light.falloff != "none" for light in scene.lights):
+        # With falloff the cells next to a light outshine the room by orders of magnitude, so the
+        # shading's percentile says little about what the camera sees: expose the image itself
+        # (one ray per pixel, unexposed, over black), as a camera's meter would.
+        probe = render_view(scene, result, camera, exposure=1.0, samples=1, colors=colors, device=device,
+                            background=(0.0, 0.0, 0.0))
+        stops = auto_exposure(np.asarray(probe), percentile=IMAGE_METER_PERCENTILE)
+    else:
+        stops = resolve_exposure(shading, exposure, mask=np.asarray(scene.absorption).min(axis=-1) < 1.0)
     image = render_view(scene, result, camera, exposure=float(2.0 ** stops),
                         samples=DEFAULT_SAMPLES if samples is None else samples, colors=colors, device=device)
     return image, stops, camera

@@ -286,7 +286,8 @@ def check_memory(scene: Scene, per_light: bool, device=None, caller: str = "prop
 
 
 def propagate(scene: Scene, method: str | None = None, combine: str | None = None, *, samples: int | None = None,
-              device=None, per_light: bool = True, progress=None, client=None) -> Result:
+              device=None, per_light: bool = True, progress=None, client=None, bounces: int | None = None,
+              cluster_theta: float | None = None) -> Result:
     """Propagate every light through the scene and compute its shading.
 
     Parameters
@@ -319,6 +320,18 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
     progress : callable, optional
         ``progress(done, total)``, called as slices of the rays (or cells) finish; the launch is
         then split into about 20 slices.
+    bounces : int, optional
+        Orders of diffuse reflection from the surfaces of opaque cells (``scene.albedo``) to
+        add to the direct light (``warp_mas.interreflection``); default the scene's
+        ``[render]`` setting, else 0 (direct light only, exactly as without it). Needs
+        ``method="exact"`` and physical units: ``falloff="inverse_square"`` in 3D,
+        ``"inverse"`` (flatland) in 2D.
+    cluster_theta : float, optional
+        With bounces: how coarsely distant surfaces are grouped (the opening criterion of the
+        face tree): 0 carries the light of every face on its own (the reference, cost ~ faces
+        x cells); larger is faster and rougher. Default: 0 while faces x (faces + cells) is
+        below ``interreflection.PAIR_BUDGET``, else ``interreflection.THETA`` (0.3); the value
+        used is ``result.stats["cluster_theta"]``.
 
     Returns
     -------
@@ -338,15 +351,25 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
     if client is not None:
         from .distributed import propagate_on
 
+        if bounces or (bounces is None and scene.render.get("bounces", 0)):
+            raise ValueError(f"bounces={bounces if bounces is not None else scene.render['bounces']!r} is not "
+                             f"available with client= yet: propagate with bounces on one machine")
+
         return propagate_on(client, scene, method, combine, samples=samples, device=device, per_light=per_light,
                             progress=progress)
     method, combine, samples = resolve_settings(scene, method, combine, samples)
+    bounces = resolve_bounces(scene, method, bounces)
+    if cluster_theta is not None:
+        from .interreflection import check_theta
+
+        cluster_theta = check_theta(cluster_theta)
     if not isinstance(per_light, bool):
         raise TypeError(f"per_light must be True or False, got {per_light!r}")
     if progress is not None and not callable(progress):
         raise TypeError(f"progress must be a callable progress(done, total) or None, got {progress!r}")
     check_memory(scene, per_light, device)
-    load_kernels(modules_for(method), device)  # a first run compiles here, outside stats["seconds"]
+    # a first run compiles here, outside stats["seconds"]
+    load_kernels(modules_for(method, *(["interreflection"] if bounces else [])), device)
     start = time.perf_counter()
     dscene = DeviceScene(scene, device)
     if not per_light:
@@ -356,15 +379,40 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
                         method=method, combine=combine, lights=list(scene.lights), voxel_size=scene.voxel_size,
                         origin=tuple(scene.origin), name=scene.name, samples=samples)
         result.device_shading, result.device_per_light = shading, None
-        result.stats = {"seconds": time.perf_counter() - start, "work": work, "full": True,
-                        "device": str(dscene.device)}
-        return result
-    blackboard = Blackboard(dscene.n_lights, dscene.grid, dscene.device)
-    cast(dscene, blackboard, method, samples, progress)
-    per_light, shading = shade(dscene, blackboard, combine)
-    result = make_result(dscene, blackboard, per_light, shading, scene=scene, method=method, combine=combine,
-                         samples=samples, stats={})
-    seconds = time.perf_counter() - start
-    work = int(result.blackboard.ray_count.sum()) if method == "bresenham" else exact_work(dscene, None, samples)
-    result.stats = {"seconds": seconds, "work": work, "full": True, "device": str(dscene.device)}
+    else:
+        blackboard = Blackboard(dscene.n_lights, dscene.grid, dscene.device)
+        cast(dscene, blackboard, method, samples, progress)
+        per_light_shading, shading = shade(dscene, blackboard, combine)
+        result = make_result(dscene, blackboard, per_light_shading, shading, scene=scene, method=method,
+                             combine=combine, samples=samples, stats={})
+        work = int(result.blackboard.ray_count.sum()) if method == "bresenham" else exact_work(dscene, None, samples)
+    weight = 1.0 / dscene.n_lights if combine == "mean" else 1.0
+    if method == "exact":
+        result._surface_source = (scene, dscene.device, np.full(dscene.n_lights, weight, np.float32))
+    if bounces:
+        from .interreflection import add_bounces
+
+        add_bounces(result, scene, dscene, bounces, weight, theta=cluster_theta)
+    result.stats = {"seconds": time.perf_counter() - start, "work": work, "full": True, "device": str(dscene.device)}
+    if bounces:
+        result.stats["cluster_theta"] = result.cluster_theta
     return result
+
+
+def resolve_bounces(scene: Scene, method: str, bounces=None) -> int:
+    """``bounces`` (default: the scene's ``[render]`` setting, else 0), validated against the
+    method and the lights' falloff."""
+    bounces = scene.render.get("bounces", 0) if bounces is None else bounces
+    if isinstance(bounces, bool) or not isinstance(bounces, Integral):
+        raise TypeError(f"bounces must be an int, got {bounces!r}")
+    if bounces < 0:
+        raise ValueError(f"bounces must be >= 0, got {bounces!r}")
+    if bounces == 0:
+        return 0
+    if method != "exact":
+        raise ValueError(f"bounces={bounces!r} needs method='exact' (diffuse reflection is carried with exact "
+                         f"transmittance); got method={method!r}")
+    from .interreflection import check_bounces, check_physical
+
+    check_physical(scene.lights, scene.ndim, f"bounces={bounces!r}")
+    return check_bounces(bounces)
