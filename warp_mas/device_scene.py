@@ -16,6 +16,7 @@ from .kernels.exact import brick_count, mark_bricks
 from .kernels.shading import FALLOFF_CODES
 from .rays import boundary_cells, light_cells, volume_positions, volume_shape
 from .scene import Scene
+from .threads import resolve_threads
 
 
 def transmission_of(absorption: np.ndarray) -> np.ndarray:
@@ -63,8 +64,10 @@ def make_bricks(extinction: wp.array, shape3, device) -> wp.array:
 class DeviceScene:
     """Device arrays of a scene: absorption-derived grids, light data and ray targets."""
 
-    def __init__(self, scene: Scene, device=None):
+    def __init__(self, scene: Scene, device=None, *, threads: int | None = None):
         self.device = wp.get_device(device)
+        #: CPU threads the kernels of this scene are split over (``warp_mas.threads``).
+        self.threads = resolve_threads(threads)
         self.grid = scene.shape
         self.ndim = scene.ndim
         self.shape3 = volume_shape(self.grid)

@@ -20,6 +20,7 @@ from .kernels import exact as ke
 from .kernels import shading as ks
 from .result import Result
 from .scene import Scene
+from .threads import check_threads, enough_lights, parallel_launch
 
 METHODS = ("bresenham", "exact")
 COMBINES = ("mean", "sum")
@@ -49,12 +50,18 @@ def cast_bresenham(dscene: DeviceScene, blackboard: Blackboard, ray_ids: wp.arra
     """Cast the rays ``ray_ids`` of every light and add (``sign=1``) or remove (-1) their data."""
     if ray_ids.shape[0] == 0:
         return
-    wp.launch(
+    # CPU threads: by light when there are enough of them (each writes its own records), else
+    # by ray, each thread into its own copy of the records, summed exactly afterwards
+    split = (dict(split_axis=0, sliced={"light_cells": 0, "records": 0}) if enough_lights(dscene.n_lights, dscene.threads)
+             else dict(split_axis=1, sliced={"ray_ids": 0}, partial=("records",)))
+    parallel_launch(
         kb.bresenham_deposit,
         dim=(dscene.n_lights, ray_ids.shape[0]),
         inputs=[dscene.transmission, dscene.shape_vec, dscene.light_cells, dscene.ray_ends, ray_ids, wp.int64(sign)],
         outputs=[blackboard.records],
         device=dscene.device,
+        threads=dscene.threads,
+        **split,
     )
 
 
@@ -62,7 +69,7 @@ def cast_exact(dscene: DeviceScene, blackboard: Blackboard, cell_ids: wp.array, 
     """Compute (overwrite) the blackboard entries of the cells ``cell_ids`` for every light."""
     if cell_ids.shape[0] == 0:
         return
-    wp.launch(
+    parallel_launch(  # a gather: CPU threads take slices of the cells
         ke.exact_gather,
         dim=(dscene.n_lights, cell_ids.shape[0]),
         inputs=[dscene.extinction, dscene.shape_vec, dscene.light_positions, dscene.box_lo, dscene.box_hi,
@@ -70,22 +77,28 @@ def cast_exact(dscene: DeviceScene, blackboard: Blackboard, cell_ids: wp.array, 
                 int(samples), dscene.jitter],
         outputs=[blackboard.records],
         device=dscene.device,
+        threads=dscene.threads,
+        split_axis=1,
+        sliced={"cell_ids": 0},
     )
 
 
 def launch_shade(dscene: DeviceScene, blackboard: Blackboard, radiance: wp.array, weight: float, per_light: wp.array,
                  shading: wp.array, record_tape: bool = True):
-    """Launch the shading reduction: a row of cells per thread on the CPU, a cell on a GPU."""
+    """Launch the shading reduction: a row of cells per Warp thread on the CPU (CPU threads
+    take slices of the rows), a cell on a GPU."""
     nz, ny, nx = dscene.shape3
     span = ks.row_span(dscene.device, nx)
-    wp.launch(
+    parallel_launch(
         ks.shade,
-        dim=(nz, ny, (nx + span - 1) // span),
+        dim=(nz * ny, (nx + span - 1) // span),
         inputs=[blackboard.records, dscene.shape_vec, dscene.light_positions64,
-                radiance, dscene.light_falloff, float(weight), span],
+                radiance, dscene.light_falloff, float(weight), span, 0],
         outputs=[per_light, shading],
         device=dscene.device,
         record_tape=record_tape,
+        threads=dscene.threads,
+        offset="row0",
     )
 
 
@@ -200,7 +213,8 @@ def propagate_combined(dscene: DeviceScene, method: str, combine: str, samples: 
             blackboard.zero()
         cast(sub, blackboard, method, samples)
         shade(sub, blackboard, combine, per_light, part, n_lights_total=dscene.n_lights)
-        wp.launch(ks.accumulate, dim=dscene.n_cells, inputs=[part], outputs=[total], device=dscene.device)
+        parallel_launch(ks.accumulate, dim=(dscene.n_cells,), inputs=[part], outputs=[total], device=dscene.device,
+                        threads=dscene.threads, sliced={"part": 0, "total": 0})
         work += int(blackboard.ray_count.sum()) if method == "bresenham" else exact_work(sub, None, samples)
         if progress is not None:
             wp.synchronize_device(dscene.device)
@@ -209,7 +223,7 @@ def propagate_combined(dscene: DeviceScene, method: str, combine: str, samples: 
 
 
 def propagate(scene: Scene, method: str | None = None, combine: str | None = None, *, samples: int | None = None,
-              device=None, per_light: bool = True, progress=None) -> Result:
+              device=None, per_light: bool = True, progress=None, threads: int | None = None) -> Result:
     """Propagate every light through the scene and compute its shading.
 
     Parameters
@@ -234,6 +248,10 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
         combined shading is kept (``result.per_light`` and ``result.blackboard`` are None) and
         the lights are propagated in batches whose blackboard fits ``BATCH_BYTES``: for many
         lights in large 3D grids.
+    threads : int, optional
+        CPU threads the kernels are split over (``warp_mas.threads``); default the
+        ``WARP_MAS_THREADS`` environment variable, else every CPU this process may use. The
+        result is bit-identical for every thread count. Ignored on a GPU.
     progress : callable, optional
         ``progress(done, total)``, called as slices of the rays (or cells) finish; the launch is
         then split into about 20 slices.
@@ -247,8 +265,9 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
     method, combine, samples = resolve_settings(scene, method, combine, samples)
     if not isinstance(per_light, bool):
         raise TypeError(f"per_light must be True or False, got {per_light!r}")
+    check_threads(threads)
     start = time.perf_counter()
-    dscene = DeviceScene(scene, device)
+    dscene = DeviceScene(scene, device, threads=threads)
     if not per_light:
         shading, work = propagate_combined(dscene, method, combine, samples, progress)
         result = Result(shading=shading.numpy().reshape(dscene.grid + (3,)), per_light=None, blackboard=None,

@@ -69,13 +69,17 @@ def shade(
     light_falloff: wp.array(dtype=wp.int32),
     combine_weight: float,
     span: int,
+    row0: int,
     per_light: wp.array2d(dtype=wp.vec3),
     shading: wp.array(dtype=wp.vec3),
 ):
     """Every light's hard shading and their combination, for the ``span`` cells of row
-    ``(z, y)`` from ``x = k * span`` (a launch over ``(nz, ny, ceil(nx / span))``). A whole row
-    per thread keeps the CPU's per-thread cost small; one cell per thread suits a GPU."""
-    z, y, k = wp.tid()
+    ``row0 + i`` (row ``z * ny + y``) from ``x = k * span`` (a launch over
+    ``(nz * ny, ceil(nx / span))``; ``row0`` lets CPU threads take slices of the rows). A whole
+    row per thread keeps the CPU's per-thread cost small; one cell per thread suits a GPU."""
+    i, k = wp.tid()
+    z = (row0 + i) / shape[1]
+    y = (row0 + i) % shape[1]
     for x in range(k * span, wp.min((k + 1) * span, shape[2])):
         shade_cell(records, shape, z, y, x, light_positions, light_radiance, light_falloff,
                    combine_weight, per_light, shading)
