@@ -152,7 +152,7 @@ def test_shade_window_equals_the_shading_kernel():
     lo, hi = (2, 3, 4), (9, 20, 13)
     wp.launch(ka.shade_window, dim=int(np.prod(np.subtract(hi, lo))),
               inputs=[bb.records, ds.shape_vec, wp.vec3i(*lo), wp.vec3i(*np.subtract(hi, lo)),
-                      ds.light_positions64, ds.light_radiance, ds.light_falloff, 0.5],
+                      ds.light_positions64, ds.light_radiance, ds.light_falloff, 0.5, 0],
               outputs=[per_light, shading], device=DEVICE)
     window = tuple(slice(a, b) for a, b in zip(lo, hi))
     ref = reference[1].numpy().reshape(scene.shape + (3,))

@@ -94,7 +94,7 @@ def format_frame(record: dict) -> str:
 def animate(scene, outdir, *, method: str | None = None, combine: str | None = None, samples: int | None = None,
             device=None, frames=None, write_exr: bool = True, preview: str | None = "gif", progress=None,
             memory_cap_bytes=None, exposure: float = 0.0, fps: float = 12.0, slice_axis: int = 0,
-            view: str = "camera") -> list[dict]:
+            view: str = "camera", threads: int | None = None) -> list[dict]:
     """Propagate every frame of an animated scene incrementally and write the frames.
 
     Parameters
@@ -129,6 +129,8 @@ def animate(scene, outdir, *, method: str | None = None, combine: str | None = N
     view : {"camera", "slice"}, optional
         What a 3D preview shows: the scene through its ``[camera]`` (or the default framing,
         ``warp_mas.render``), or the middle slice of the shading volume.
+    threads : int, optional
+        CPU threads, as for :func:`warp_mas.propagate`.
 
     Returns
     -------
@@ -171,7 +173,8 @@ def animate(scene, outdir, *, method: str | None = None, combine: str | None = N
         raise ValueError(f"slice_axis must be 0, 1 or 2, got {slice_axis!r}")
     chosen = _frame_list(frames, animation.frame_count(scene))
     stem = _stem(scene, source)
-    prop = Propagator(scene, method, combine, samples=samples, device=device, memory_cap_bytes=memory_cap_bytes)
+    prop = Propagator(scene, method, combine, samples=samples, device=device, memory_cap_bytes=memory_cap_bytes,
+                      threads=threads)
     if preview == "gif":
         from .io.preview import write_gif  # checked now, not after the last frame
     if write_exr:
@@ -210,7 +213,8 @@ def animate(scene, outdir, *, method: str | None = None, combine: str | None = N
                 if camera is not None:
                     from .render import render_view
 
-                    view = render_view(scene.replace(absorption=prop.absorption), result, camera, device=device)
+                    view = render_view(scene.replace(absorption=prop.absorption), result, camera, device=device,
+                                       threads=threads)
                 image = _preview_image(result.shading, slice_axis, exposure, view)
                 if preview == "png":
                     png = outdir / f"{stem}_{frame:04d}.png"

@@ -12,18 +12,21 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from . import host_buffers
 from .kernels.records import vec4l
 
 FIXED_SCALE = float(2**40)
 
 
 def zeros_records(shape: tuple[int, int], device) -> wp.array:
-    """A zeroed records array. On the CPU it wraps ``np.zeros`` (calloc: fresh pages are zero
-    already, so no pass writes them before the rays do); a 134 MB blackboard then costs 22 ms
-    to allocate, zero and touch instead of 80 ms with ``wp.zeros``. The Warp array keeps the
-    NumPy buffer alive."""
+    """A zeroed records array. On the CPU it wraps a NumPy array: one that an earlier call
+    used and nobody holds any more, zeroed (``warp_mas.host_buffers``: no page faults), else
+    ``np.zeros`` (calloc: fresh pages are zero already, so no pass writes them before the rays
+    do; a 134 MB blackboard then costs 22 ms to allocate, zero and touch instead of 80 ms with
+    ``wp.zeros``). The Warp array keeps the NumPy buffer alive."""
     if device.is_cpu:
-        return wp.array(np.zeros(tuple(shape) + (4,), np.int64), dtype=vec4l, device=device, copy=False)
+        host = host_buffers.take(tuple(shape) + (4,), np.int64, zero=True)
+        return wp.array(host, dtype=vec4l, device=device, copy=False)
     return wp.zeros(shape, dtype=vec4l, device=device)
 
 
@@ -59,6 +62,11 @@ class Blackboard:
         """Sum of recorded transmittances, float64, shape ``(n_lights,) + grid + (3,)``."""
         fixed = self.records.numpy()[..., :3].reshape((self.n_lights,) + self.grid + (3,))
         return fixed.astype(np.float64) / FIXED_SCALE
+
+    def total_count(self) -> int:
+        """The sum of every record's count (the work of a Bresenham pass), without copies on
+        the CPU."""
+        return int(self.records.numpy()[..., 3].sum(dtype=np.int64))
 
     @property
     def ray_count(self) -> np.ndarray:

@@ -73,6 +73,15 @@ def _check_outdir(outdir: str) -> Path:
     return path
 
 
+def _check_threads(threads):
+    """``--threads`` (or, without it, ``$WARP_MAS_THREADS``) checked before any work."""
+    from .threads import resolve_threads
+
+    if threads is not None and threads < 1:
+        raise CommandError(f"--threads must be >= 1, got {threads}")
+    resolve_threads(threads)
+
+
 def _load(args):
     from .scenefile import load_scene
 
@@ -116,7 +125,7 @@ def cmd_render(args) -> None:
 
     start = time.perf_counter()
     result = propagate(scene, method, combine, samples=samples, device=args.device,
-                       progress=Progress(f"propagating toward {n_rays}"))
+                       progress=Progress(f"propagating toward {n_rays}"), threads=args.threads)
     seconds = time.perf_counter() - start
     _say(f"propagated {result.stats['work']:,} ray steps in {seconds:.3f} s on {result.stats['device']}")
     try:
@@ -152,7 +161,8 @@ def cmd_compare(args) -> None:
     t1 = time.perf_counter()
     panels["shadow volumes"] = shadow_volume(scene, combine=combine).shading
     t2 = time.perf_counter()
-    panels[f"light ray-casting ({method})"] = propagate(scene, method, combine, samples=samples, device=args.device).shading
+    panels[f"light ray-casting ({method})"] = propagate(scene, method, combine, samples=samples, device=args.device,
+                                                        threads=args.threads).shading
     t3 = time.perf_counter()
     _say(f"{scene.name}: shadow mapping {t1 - t0:.3f} s, shadow volumes {t2 - t1:.3f} s, ray casting {t3 - t2:.3f} s")
     images = [_preview_2d(shading, args.exposure) for shading in panels.values()]
@@ -176,7 +186,7 @@ def cmd_animate(args) -> None:
 
     start = time.perf_counter()
     rows = animate(scene, outdir, method=method, combine=combine, samples=samples, device=args.device,
-                   frames=args.frames, progress=_say, exposure=args.exposure)
+                   frames=args.frames, progress=_say, exposure=args.exposure, threads=args.threads)
     _say(f"wrote {len(rows)} frame(s) to {outdir} in {time.perf_counter() - start:.3f} s")
 
 
@@ -195,9 +205,10 @@ def cmd_view(args) -> None:
 
     camera = Camera.from_scene(scene)
     start = time.perf_counter()
-    result = propagate(scene, method, combine, samples=samples, device=args.device, progress=Progress("propagating"))
+    result = propagate(scene, method, combine, samples=samples, device=args.device, progress=Progress("propagating"),
+                       threads=args.threads)
     t1 = time.perf_counter()
-    image = render_view(scene, result, camera, device=args.device)
+    image = render_view(scene, result, camera, device=args.device, threads=args.threads)
     t2 = time.perf_counter()
     _say(f"{scene.name}: propagated in {t1 - start:.3f} s ({method}), rendered {image.shape[1]}x{image.shape[0]} "
          f"view in {t2 - t1:.3f} s")
@@ -227,6 +238,8 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--samples", type=int, help="sub-cell samples for --method exact")
         p.add_argument("--device", default=None, help="Warp device, e.g. cpu or cuda:0 (default: Warp's default)")
         p.add_argument("--exposure", type=float, default=0.0, help="preview exposure in stops")
+        p.add_argument("--threads", type=int, default=None,
+                       help="CPU threads (default: $WARP_MAS_THREADS, else every CPU this process may use)")
 
     p = sub.add_parser("render", help="propagate a scene; write EXR and a PNG preview")
     common(p)
@@ -253,6 +266,7 @@ def main(argv=None) -> int:
         quiet_warp()
         if not Path(args.scene).is_file():
             raise CommandError(f"scene file {args.scene!r} does not exist")
+        _check_threads(args.threads)
         args.func(args)
     except (CommandError, ValueError, TypeError, OSError) as exc:
         print(f"warp-mas: error: {exc}", file=sys.stderr)

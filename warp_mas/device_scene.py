@@ -20,8 +20,8 @@ from .threads import resolve_threads
 
 
 def transmission_of(absorption: np.ndarray) -> np.ndarray:
-    """``1 - a`` per cell in float32, the factor of one Bresenham step."""
-    return np.float32(1.0) - absorption.astype(np.float32)
+    """``1 - a`` per cell in float32, the factor of one Bresenham step (one pass, a new array)."""
+    return np.subtract(np.float32(1.0), absorption, dtype=np.float32)
 
 
 #: Extinction standing for ``a = 1``: ``exp(-1e30 * l)`` is 0 for any length above 1e-28, and a
@@ -30,10 +30,15 @@ OPAQUE_EXTINCTION = 1.0e30
 
 
 def extinction_of(absorption: np.ndarray) -> np.ndarray:
-    """``sigma = -ln(1 - a)`` per cell length, float32; ``OPAQUE_EXTINCTION`` for opaque cells."""
+    """``sigma = -ln(1 - a)`` per cell length, float32; ``OPAQUE_EXTINCTION`` for opaque cells.
+    The logarithm (in float64) is taken only where ``a > 0``: empty cells are 0 either way."""
+    absorption = np.asarray(absorption)
+    sigma = np.zeros(absorption.shape, np.float32)
+    where = absorption > 0
     with np.errstate(divide="ignore"):
-        sigma = -np.log1p(-absorption.astype(np.float64))
-    return np.minimum(sigma, OPAQUE_EXTINCTION).astype(np.float32)
+        values = -np.log1p(-absorption[where].astype(np.float64))
+    sigma[where] = np.minimum(values, OPAQUE_EXTINCTION).astype(np.float32)
+    return sigma
 
 
 def absorbing_box(absorption: np.ndarray) -> tuple[tuple[int, int, int], tuple[int, int, int]]:
@@ -51,6 +56,12 @@ def absorbing_box(absorption: np.ndarray) -> tuple[tuple[int, int, int], tuple[i
         lo.append(int(where[0]))
         hi.append(int(where[-1]) + 1)
     return tuple(lo), tuple(hi)
+
+
+def upload_vec3(values: np.ndarray, device) -> wp.array:
+    """A ``(n, 3)`` float32 array that nothing else holds, as a ``wp.vec3`` device array; on the
+    CPU it is wrapped, not copied."""
+    return wp.array(values, dtype=wp.vec3, device=device, copy=not device.is_cpu)
 
 
 def make_bricks(extinction: wp.array, shape3, device) -> wp.array:
@@ -120,7 +131,7 @@ class DeviceScene:
         """``1 - a`` per cell, ``(n_cells,)`` vec3: what one Bresenham step multiplies by."""
         if self._transmission is None:
             flat = self.absorption_np.reshape(self.n_cells, 3)
-            self._transmission = wp.array(transmission_of(flat), dtype=wp.vec3, device=self.device)
+            self._transmission = upload_vec3(transmission_of(flat), self.device)
         return self._transmission
 
     @property
@@ -128,7 +139,7 @@ class DeviceScene:
         """``-ln(1 - a)`` per cell length, ``(n_cells,)`` vec3: what the exact march integrates."""
         if self._extinction is None:
             flat = self.absorption_np.reshape(self.n_cells, 3)
-            self._extinction = wp.array(extinction_of(flat), dtype=wp.vec3, device=self.device)
+            self._extinction = upload_vec3(extinction_of(flat), self.device)
         return self._extinction
 
     @property

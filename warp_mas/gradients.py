@@ -26,13 +26,20 @@ import warp as wp
 from .blackboard import Blackboard
 from .device_scene import DeviceScene, make_bricks
 from .kernels import adjoints as ka
-from .kernels import bresenham as kb
 from .kernels import exact as ke
-from .propagate import launch_shade, resolve_settings
+from .propagate import cast_bresenham, launch_shade, resolve_settings
 from .scene import Scene
+from .threads import check_threads, float_pieces, parallel_launch
 
 #: Cells per thread of the reductions (shading adjoint, absorbing box).
 CHUNK = 1024
+
+#: Fixed pieces of the float scatters on CPU threads (``warp_mas.threads.float_pieces``): the
+#: per-light sums of the shading adjoint (tiny), and the Bresenham adjoint, whose work per
+#: cell is small (a few deposits), so that more copies of the gradient would cost more than
+#: they save.
+SHADE_PIECES = 16
+BRESENHAM_PIECES = 4
 
 
 @dataclass
@@ -62,6 +69,9 @@ class DifferentiablePropagation:
         As for ``warp_mas.propagate`` (defaults from the scene's ``[render]`` table).
     device : str, optional
         Warp device.
+    threads : int, optional
+        CPU threads the kernels are split over (default ``WARP_MAS_THREADS``, else every CPU
+        this process may use); results are bit-identical for every thread count.
 
     Arrays are flat: absorption and shading ``(n_cells,)`` of ``wp.vec3`` in raster order of
     the grid (``grid_array.reshape(-1, 3)``), per-light shading ``(n_lights, n_cells)``.
@@ -69,10 +79,11 @@ class DifferentiablePropagation:
     overwritten by a later one.
     """
 
-    def __init__(self, scene: Scene, method=None, combine=None, *, samples=None, device=None):
+    def __init__(self, scene: Scene, method=None, combine=None, *, samples=None, device=None, threads=None):
         self.method, self.combine, self.samples = resolve_settings(scene, method, combine, samples)
+        check_threads(threads)
         self.scene = scene
-        self.dscene = DeviceScene(scene, device)
+        self.dscene = DeviceScene(scene, device, threads=threads)
         self.device = self.dscene.device
         self.grid = self.dscene.grid
         self.ndim = self.dscene.ndim
@@ -129,20 +140,20 @@ class DifferentiablePropagation:
         radiance = ds.light_radiance if radiance is None else radiance
         transmission = wp.empty(n, dtype=wp.vec3, device=dev)
         extinction = wp.empty(n, dtype=wp.vec3, device=dev)
-        wp.launch(ka.materials, dim=n, inputs=[absorption], outputs=[transmission, extinction], device=dev,
-                  record_tape=False)
+        parallel_launch(ka.materials, dim=(n,), inputs=[absorption], outputs=[transmission, extinction], device=dev,
+                        record_tape=False, threads=ds.threads,
+                        sliced={"absorption": 0, "transmission": 0, "extinction": 0})
         box_lo, box_hi = self._absorbing_box(absorption)
         bricks = make_bricks(extinction, ds.shape3, dev) if self.method == "exact" else None
         blackboard = Blackboard(nl, self.grid, dev)
         if self.method == "bresenham":
-            wp.launch(kb.bresenham_deposit, dim=(nl, ds.n_rays),
-                      inputs=[transmission, ds.shape_vec, ds.light_cells, ds.ray_ends, ds.all_rays, wp.int64(1)],
-                      outputs=[blackboard.records], device=dev, record_tape=False)
+            cast_bresenham(ds, blackboard, ds.all_rays, transmission=transmission, record_tape=False)
         else:
-            wp.launch(ke.exact_gather, dim=(nl, n),
-                      inputs=[extinction, ds.shape_vec, ds.light_positions, wp.vec3i(*box_lo), wp.vec3i(*box_hi),
-                              bricks, ds.all_cells, self.samples, ds.jitter],
-                      outputs=[blackboard.records], device=dev, record_tape=False)
+            parallel_launch(ke.exact_gather, dim=(nl, n),
+                            inputs=[extinction, ds.shape_vec, ds.light_positions, wp.vec3i(*box_lo), wp.vec3i(*box_hi),
+                                    bricks, ds.all_cells, self.samples, ds.jitter],
+                            outputs=[blackboard.records], device=dev, record_tape=False, threads=ds.threads,
+                            split_axis=1, sliced={"cell_ids": 0})
         per_light = wp.empty((nl, n), dtype=wp.vec3, device=dev, requires_grad=requires_grad)
         shading = wp.empty(n, dtype=wp.vec3, device=dev, requires_grad=requires_grad)
         launch_shade(ds, blackboard, radiance, self.weight, per_light, shading, record_tape=False)
@@ -202,30 +213,41 @@ class DifferentiablePropagation:
         falloff_pos = wp.zeros(nl, dtype=wp.vec3, device=dev)
         has_pl = per_light_grad is not None
         plg = per_light_grad if has_pl else wp.zeros((1, 1), dtype=wp.vec3, device=dev)
-        wp.launch(ka.shade_adjoint, dim=(nl, (n + CHUNK - 1) // CHUNK),
-                  inputs=[bb.records, ds.shape_vec, ds.light_positions64, state.radiance,
-                          ds.light_falloff, self.weight, shading_grad, plg, int(has_pl), CHUNK],
-                  outputs=[value_grad, rad_grad, falloff_pos], device=dev, record_tape=False)
+        # CPU threads: slices of the cell blocks; the per-light sums go through fixed pieces
+        parallel_launch(ka.shade_adjoint, dim=(nl, (n + CHUNK - 1) // CHUNK),
+                        inputs=[bb.records, ds.shape_vec, ds.light_positions64, state.radiance,
+                                ds.light_falloff, self.weight, shading_grad, plg, int(has_pl), CHUNK, 0],
+                        outputs=[value_grad, rad_grad, falloff_pos], device=dev, record_tape=False,
+                        threads=ds.threads, split_axis=1, offset="b0", partial=("radiance_grad", "position_grad"),
+                        pieces=SHADE_PIECES)
         if absorption_grad is None and not want_position:
             return None
         if self.method == "bresenham":
-            wp.launch(ka.bresenham_adjoint, dim=(nl, ds.n_rays),
-                      inputs=[state.transmission, ds.shape_vec, ds.light_cells, ds.ray_ends, ds.all_rays, value_grad],
-                      outputs=[absorption_grad], device=dev, record_tape=False)
+            # CPU threads: slices of the rays, a fixed number of them (float sums, see threads)
+            parallel_launch(ka.bresenham_adjoint, dim=(nl, ds.n_rays),
+                            inputs=[state.transmission, ds.shape_vec, ds.light_cells, ds.ray_ends, ds.all_rays,
+                                    value_grad],
+                            outputs=[absorption_grad], device=dev, record_tape=False, threads=ds.threads,
+                            split_axis=1, sliced={"ray_ids": 0}, partial=("absorption_grad",),
+                            pieces=float_pieces(12 * n, most=BRESENHAM_PIECES))
             return None
         # exact: absorption gradients need the whole segments, the position only the absorbing box
         grad_lo, grad_hi = ((0, 0, 0), ds.shape3) if absorption_grad is not None else (state.box_lo, state.box_hi)
         sigma_grad = wp.zeros(n, dtype=wp.vec3, device=dev)
         pos_cells = wp.zeros((nl, n) if want_position else (1, 1), dtype=wp.vec3, device=dev)
-        wp.launch(ka.exact_adjoint, dim=(nl, n),
-                  inputs=[state.extinction, ds.shape_vec, ds.light_positions, wp.vec3i(*state.box_lo),
-                          wp.vec3i(*state.box_hi), state.bricks, wp.vec3i(*grad_lo), wp.vec3i(*grad_hi),
-                          ds.all_cells, self.samples,
-                          ds.jitter, bb.records, value_grad, int(want_position)],
-                  outputs=[sigma_grad, pos_cells], device=dev, record_tape=False)
+        # CPU threads: slices of the cells (a fixed number of them: float sums, see threads)
+        parallel_launch(ka.exact_adjoint, dim=(nl, n),
+                        inputs=[state.extinction, ds.shape_vec, ds.light_positions, wp.vec3i(*state.box_lo),
+                                wp.vec3i(*state.box_hi), state.bricks, wp.vec3i(*grad_lo), wp.vec3i(*grad_hi),
+                                ds.all_cells, self.samples,
+                                ds.jitter, bb.records, value_grad, int(want_position)],
+                        outputs=[sigma_grad, pos_cells], device=dev, record_tape=False, threads=ds.threads,
+                        split_axis=1, sliced={"cell_ids": 0, **({"position_grad": 1} if want_position else {})},
+                        partial=("sigma_grad",), pieces=float_pieces(12 * n))
         if absorption_grad is not None:
-            wp.launch(ka.accumulate_absorption_grad, dim=n, inputs=[sigma_grad, state.transmission, 1],
-                      outputs=[absorption_grad], device=dev, record_tape=False)
+            parallel_launch(ka.accumulate_absorption_grad, dim=(n,), inputs=[sigma_grad, state.transmission, 1],
+                            outputs=[absorption_grad], device=dev, record_tape=False, threads=ds.threads,
+                            sliced={"raw": 0, "transmission": 0, "absorption_grad": 0})
         if not want_position:
             return None
         return pos_cells.numpy().astype(np.float64).sum(axis=1) + falloff_pos.numpy().astype(np.float64)
@@ -292,7 +314,7 @@ def absorption_array(scene: Scene, device=None, requires_grad: bool = True) -> w
 
 def shade_on_tape(scene: Scene, absorption: wp.array, intensity: wp.array | None = None,
                   color: wp.array | None = None, method=None, combine=None, *, samples=None, device=None,
-                  tape: wp.Tape | None = None, per_light: bool = False):
+                  tape: wp.Tape | None = None, per_light: bool = False, threads: int | None = None):
     """Propagate on the device and record the hand-written backward on a ``wp.Tape``.
 
     Call it inside ``with tape:`` (or pass ``tape=``), follow it with your own Warp kernels that
@@ -322,6 +344,8 @@ def shade_on_tape(scene: Scene, absorption: wp.array, intensity: wp.array | None
     per_light : bool
         Also return the per-light shading (``(n_lights, n_cells)`` vec3), whose ``.grad`` is
         read too.
+    threads : int, optional
+        CPU threads, as for ``warp_mas.propagate``.
 
     Returns
     -------
@@ -331,7 +355,7 @@ def shade_on_tape(scene: Scene, absorption: wp.array, intensity: wp.array | None
     if not isinstance(absorption, wp.array):
         raise TypeError(f"absorption must be a warp array, got {type(absorption).__name__}")
     engine = DifferentiablePropagation(scene, method, combine, samples=samples,
-                                       device=absorption.device if device is None else device)
+                                       device=absorption.device if device is None else device, threads=threads)
     return engine.record(absorption, intensity, color, tape=tape, per_light=per_light)
 
 
@@ -351,7 +375,7 @@ def _as_cotangent(value, shape: tuple[int, ...], name: str) -> np.ndarray:
 
 
 def vjp(scene: Scene, cotangent, method=None, combine=None, *, samples=None, device=None,
-        per_light_cotangent=None) -> dict:
+        per_light_cotangent=None, threads: int | None = None) -> dict:
     """Gradients of ``L = sum(cotangent * shading) + sum(per_light_cotangent * per_light)``.
 
     Parameters
@@ -363,6 +387,9 @@ def vjp(scene: Scene, cotangent, method=None, combine=None, *, samples=None, dev
         As for ``warp_mas.propagate``.
     per_light_cotangent : array_like, shape ``(n_lights,) + grid + (3,)``, optional
         Weight of each per-light shading value.
+    threads : int, optional
+        CPU threads the kernels are split over (default ``WARP_MAS_THREADS``, else every CPU
+        this process may use). The gradients are bit-identical for every thread count.
 
     Returns
     -------
@@ -379,12 +406,13 @@ def vjp(scene: Scene, cotangent, method=None, combine=None, *, samples=None, dev
     ``docs/gradients.md``.
     """
     method, combine, samples = resolve_settings(scene, method, combine, samples)
+    check_threads(threads)
     grid = scene.shape
     cot = _as_cotangent(cotangent, grid + (3,), "cotangent")
     plc = None
     if per_light_cotangent is not None:
         plc = _as_cotangent(per_light_cotangent, (len(scene.lights),) + grid + (3,), "per_light_cotangent")
-    engine = DifferentiablePropagation(scene, method, combine, samples=samples, device=device)
+    engine = DifferentiablePropagation(scene, method, combine, samples=samples, device=device, threads=threads)
     dev, n, nl = engine.device, engine.n_cells, engine.n_lights
     state = engine.forward(engine.absorption_array())
     shading_grad = wp.array(cot.reshape(n, 3), dtype=wp.vec3, device=dev)

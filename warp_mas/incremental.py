@@ -94,6 +94,7 @@ from .kernels.exact import BRICK_SIZE, brick_count
 from .propagate import cast_bresenham, cast_exact, exact_work, make_result, resolve_settings, shade
 from .result import Result
 from .scene import Scene, validate_absorption
+from .threads import check_threads, parallel_launch
 
 __all__ = ["Propagator", "ChangeRecord", "changed_boxes", "shadow_window", "MAX_BOXES"]
 
@@ -326,15 +327,17 @@ class Propagator:
     """
 
     def __init__(self, scene: Scene, method: str | None = None, combine: str | None = None, *,
-                 samples: int | None = None, device=None, memory_cap_bytes=None, fused: bool = True):
+                 samples: int | None = None, device=None, memory_cap_bytes=None, fused: bool = True,
+                 threads: int | None = None):
         method, combine, samples = resolve_settings(scene, method, combine, samples)
+        check_threads(threads)
         if not isinstance(fused, bool):
             raise TypeError(f"fused must be a bool, got {fused!r}")
         self.fused = fused
         self.method, self.combine, self.samples = method, combine, samples
         self._cap_arg = _check_cap(memory_cap_bytes)
         self._scene = scene
-        self._dscene = DeviceScene(scene, device)
+        self._dscene = DeviceScene(scene, device, threads=threads)
         ds = self._dscene
         self.device = ds.device
         self._grid = ds.grid
@@ -666,15 +669,15 @@ class Propagator:
         light ``l`` alone (``None``: every light)."""
         ds = self._dscene
         if l is None or ds.n_lights == 1:
-            view = SimpleNamespace(device=ds.device, shape_vec=ds.shape_vec, ray_ends=ds.ray_ends,
+            view = SimpleNamespace(device=ds.device, shape_vec=ds.shape_vec, ray_ends=ds.ray_ends, ray_ends_np=ds.ray_ends_np,
                                    light_cells=ds.light_cells, light_positions=ds.light_positions,
                                    shape3=ds.shape3, n_cells=ds.n_cells, light_cells_np=ds.light_cells_np,
-                                   n_lights=ds.n_lights, jitter=ds.jitter)
+                                   n_lights=ds.n_lights, jitter=ds.jitter, threads=ds.threads)
         else:
-            view = SimpleNamespace(device=ds.device, shape_vec=ds.shape_vec, ray_ends=ds.ray_ends,
+            view = SimpleNamespace(device=ds.device, shape_vec=ds.shape_vec, ray_ends=ds.ray_ends, ray_ends_np=ds.ray_ends_np,
                                    light_cells=ds.light_cells[l:l + 1], light_positions=ds.light_positions[l:l + 1],
                                    shape3=ds.shape3, n_cells=ds.n_cells, light_cells_np=ds.light_cells_np[l:l + 1],
-                                   n_lights=1, jitter=ds.jitter)
+                                   n_lights=1, jitter=ds.jitter, threads=ds.threads)
         view.transmission = field_array
         view.extinction = field_array
         view.box_lo, view.box_hi = wp.vec3i(*self._box[0]), wp.vec3i(*self._box[1])
@@ -733,9 +736,11 @@ class Propagator:
                 counts = wp.zeros(ds.n_lights, dtype=wp.int32, device=self.device)
                 ids = wp.empty((ds.n_lights, ds.n_rays), dtype=wp.int32, device=self.device)
                 changed = self._changed_mask(change.cells, 1)
-                wp.launch(ka.select_rays, dim=(ds.n_lights, ds.n_rays),
-                          inputs=[ds.light_cells, ds.ray_ends, ds.shape_vec, box_lo, box_hi, changed],
-                          outputs=[counts, ids], device=self.device)
+                # CPU threads take whole lights (each light's list is appended to by one thread)
+                parallel_launch(ka.select_rays, dim=(ds.n_lights, ds.n_rays),
+                                inputs=[ds.light_cells, ds.ray_ends, ds.shape_vec, box_lo, box_hi, changed],
+                                outputs=[counts, ids], device=self.device, threads=ds.threads,
+                                sliced={"light_cells": 0, "counts": 0, "ray_ids": 0})
                 self._changed_mask(change.cells, 0)
                 n_sel = counts.numpy()
                 selection = [wp.clone(ids[l][: int(n_sel[l])]) for l in range(ds.n_lights)]
@@ -811,9 +816,12 @@ class Propagator:
             steps = wp.zeros(3, dtype=wp.int64, device=self.device)
             for l, rays in enumerate(selection):
                 if rays.shape[0]:
-                    wp.launch(ka.bresenham_update, dim=rays.shape[0],
-                              inputs=[old_field, new_field, ds.shape_vec, l, ds.light_cells, ds.ray_ends, rays],
-                              outputs=[bb.records, steps], device=self.device)
+                    # CPU threads take slices of the rays, each adding into its own copy of the
+                    # records and counters (integers: summed exactly afterwards)
+                    parallel_launch(ka.bresenham_update, dim=(rays.shape[0],),
+                                    inputs=[old_field, new_field, ds.shape_vec, l, ds.light_cells, ds.ray_ends, rays],
+                                    outputs=[bb.records, steps], device=self.device, threads=ds.threads,
+                                    sliced={"ray_ids": 0}, partial=("records", "steps"))
             n_old, n_new, walked = (int(v) for v in steps.numpy())
             work = n_old + n_new
             self._count_total += n_new - n_old
@@ -898,11 +906,11 @@ class Propagator:
         per_light, shading = self._outputs
         weight = 1.0 / ds.n_lights if self.combine == "mean" else 1.0
         lo, hi = window
-        wp.launch(ka.shade_window, dim=n_window,
-                  inputs=[bb.records, ds.shape_vec, wp.vec3i(*lo),
-                          wp.vec3i(*np.subtract(hi, lo)), ds.light_positions64, ds.light_radiance, ds.light_falloff,
-                          weight],
-                  outputs=[per_light, shading], device=self.device)
+        parallel_launch(ka.shade_window, dim=(n_window,),
+                        inputs=[bb.records, ds.shape_vec, wp.vec3i(*lo),
+                                wp.vec3i(*np.subtract(hi, lo)), ds.light_positions64, ds.light_radiance,
+                                ds.light_falloff, weight, 0],
+                        outputs=[per_light, shading], device=self.device, threads=ds.threads, offset="k0")
         return n_window
 
 

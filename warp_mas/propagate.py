@@ -13,6 +13,7 @@ from numbers import Integral
 import numpy as np
 import warp as wp
 
+from . import host_buffers
 from .blackboard import Blackboard
 from .device_scene import DeviceScene
 from .kernels import bresenham as kb
@@ -20,6 +21,7 @@ from .kernels import exact as ke
 from .kernels import shading as ks
 from .result import Result
 from .scene import Scene
+from .orthants import NO_SPLIT, cast_in_groups
 from .threads import check_threads, enough_lights, parallel_launch
 
 METHODS = ("bresenham", "exact")
@@ -46,22 +48,33 @@ def resolve_settings(scene: Scene, method=None, combine=None, samples=None) -> t
     return method, combine, int(samples)
 
 
-def cast_bresenham(dscene: DeviceScene, blackboard: Blackboard, ray_ids: wp.array, sign: int = 1):
-    """Cast the rays ``ray_ids`` of every light and add (``sign=1``) or remove (-1) their data."""
+def cast_bresenham(dscene: DeviceScene, blackboard: Blackboard, ray_ids: wp.array, sign: int = 1, *,
+                   transmission: wp.array | None = None, record_tape: bool = True):
+    """Cast the rays ``ray_ids`` of every light and add (``sign=1``) or remove (-1) their data
+    (through ``transmission``, default the scene's).
+
+    On CPU threads: by light when there are enough lights (each thread writes its own lights'
+    records), else by the orthant of the rays' ends around each light
+    (``warp_mas.orthants``); either way no two threads write the same record."""
     if ray_ids.shape[0] == 0:
         return
-    # CPU threads: by light when there are enough of them (each writes its own records), else
-    # by ray, each thread into its own copy of the records, summed exactly afterwards
-    split = (dict(split_axis=0, sliced={"light_cells": 0, "records": 0}) if enough_lights(dscene.n_lights, dscene.threads)
-             else dict(split_axis=1, sliced={"ray_ids": 0}, partial=("records",)))
+    transmission = dscene.transmission if transmission is None else transmission
+    threads = dscene.threads if dscene.device.is_cpu else 1
+    if threads > 1 and not enough_lights(dscene.n_lights, threads):
+        cast_in_groups(transmission, dscene.shape3, dscene.light_cells, dscene.light_cells_np, dscene.ray_ends,
+                       dscene.ray_ends_np, ray_ids, sign, blackboard.records, threads)
+        return
     parallel_launch(
         kb.bresenham_deposit,
         dim=(dscene.n_lights, ray_ids.shape[0]),
-        inputs=[dscene.transmission, dscene.shape_vec, dscene.light_cells, dscene.ray_ends, ray_ids, wp.int64(sign)],
-        outputs=[blackboard.records],
+        inputs=[transmission, dscene.shape_vec, dscene.light_cells, dscene.ray_ends, ray_ids, wp.int64(sign),
+                wp.vec3i(*NO_SPLIT)],
+        outputs=[blackboard.records, blackboard.records],
         device=dscene.device,
-        threads=dscene.threads,
-        **split,
+        threads=threads,
+        record_tape=record_tape,
+        split_axis=0,
+        sliced={"light_cells": 0, "records": 0, "spill": 0},
     )
 
 
@@ -102,6 +115,15 @@ def launch_shade(dscene: DeviceScene, blackboard: Blackboard, radiance: wp.array
     )
 
 
+def empty_vec3(shape, device) -> wp.array:
+    """An uninitialised ``wp.vec3`` array; on the CPU a host array reused from an earlier call
+    where one is free (``warp_mas.host_buffers``: no page faults on every call)."""
+    if device.is_cpu:
+        host = host_buffers.take(tuple(shape) + (3,), np.float32, zero=False)
+        return wp.array(host, dtype=wp.vec3, device=device, copy=False)
+    return wp.empty(shape, dtype=wp.vec3, device=device)
+
+
 def shade(dscene: DeviceScene, blackboard: Blackboard, combine: str, per_light=None, shading=None, *,
           n_lights_total: int | None = None):
     """Reduce the blackboard to ``(per_light, shading)`` device arrays (allocated if not given).
@@ -113,12 +135,12 @@ def shade(dscene: DeviceScene, blackboard: Blackboard, combine: str, per_light=N
     if per_light is None and shading is None and dscene.n_lights == 1 and weight == 1.0:
         # one light: its hard shading is the combined shading, so both are one array (the
         # kernel writes the same value through both names)
-        shading = wp.empty(dscene.n_cells, dtype=wp.vec3, device=dscene.device)
+        shading = empty_vec3((dscene.n_cells,), dscene.device)
         per_light = shading.reshape((1, dscene.n_cells))
     if per_light is None:
-        per_light = wp.empty((dscene.n_lights, dscene.n_cells), dtype=wp.vec3, device=dscene.device)
+        per_light = empty_vec3((dscene.n_lights, dscene.n_cells), dscene.device)
     if shading is None:
-        shading = wp.empty(dscene.n_cells, dtype=wp.vec3, device=dscene.device)
+        shading = empty_vec3((dscene.n_cells,), dscene.device)
     launch_shade(dscene, blackboard, dscene.light_radiance, weight, per_light, shading)
     return per_light, shading
 
@@ -215,7 +237,7 @@ def propagate_combined(dscene: DeviceScene, method: str, combine: str, samples: 
         shade(sub, blackboard, combine, per_light, part, n_lights_total=dscene.n_lights)
         parallel_launch(ks.accumulate, dim=(dscene.n_cells,), inputs=[part], outputs=[total], device=dscene.device,
                         threads=dscene.threads, sliced={"part": 0, "total": 0})
-        work += int(blackboard.ray_count.sum()) if method == "bresenham" else exact_work(sub, None, samples)
+        work += blackboard.total_count() if method == "bresenham" else exact_work(sub, None, samples)
         if progress is not None:
             wp.synchronize_device(dscene.device)
             progress(min(lo + batch, dscene.n_lights), dscene.n_lights)
@@ -283,6 +305,6 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
     result = make_result(dscene, blackboard, per_light, shading, scene=scene, method=method, combine=combine,
                          samples=samples, stats={})
     seconds = time.perf_counter() - start
-    work = int(result.blackboard.ray_count.sum()) if method == "bresenham" else exact_work(dscene, None, samples)
+    work = blackboard.total_count() if method == "bresenham" else exact_work(dscene, None, samples)
     result.stats = {"seconds": seconds, "work": work, "full": True, "device": str(dscene.device)}
     return result

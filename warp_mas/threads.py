@@ -102,6 +102,18 @@ def enough_lights(n_lights: int, threads: int) -> bool:
     return threads > 1 and n_lights >= threads and (n_lights % threads == 0 or n_lights >= 4 * threads)
 
 
+#: Scratch memory one float scatter may use for its fixed pieces (see :func:`float_pieces`).
+FLOAT_SCRATCH_BYTES = 256 << 20
+
+
+def float_pieces(buffer_bytes: int, most: int = 16) -> int:
+    """The fixed number of pieces of a float scatter into an output of ``buffer_bytes``: at most
+    ``most``, and no more than ``FLOAT_SCRATCH_BYTES`` of copies. It depends on the problem
+    only, never on the thread count, so the sums come out the same for every thread count (and
+    at most that many threads share the scatter)."""
+    return int(max(1, min(most, FLOAT_SCRATCH_BYTES // max(1, int(buffer_bytes)))))
+
+
 # --------------------------------------------------------------------------- the pool
 
 _pool_lock = threading.Lock()
@@ -156,7 +168,7 @@ _buffers_lock = threading.Lock()
 _buffers: dict[tuple, list[np.ndarray]] = {}
 
 
-def _take_buffer(shape: tuple, dtype) -> np.ndarray:
+def take_buffer(shape: tuple, dtype) -> np.ndarray:
     """A zeroed host buffer: a kept one (zero by invariant) or a fresh ``np.zeros``."""
     key = (tuple(shape), np.dtype(dtype).str)
     with _buffers_lock:
@@ -166,7 +178,7 @@ def _take_buffer(shape: tuple, dtype) -> np.ndarray:
     return np.zeros(shape, dtype)
 
 
-def _give_back(buffer: np.ndarray):
+def give_back_buffer(buffer: np.ndarray):
     """Keep a zeroed buffer for later (while the kept total stays under ``KEEP_BYTES``)."""
     key = (buffer.shape, buffer.dtype.str)
     with _buffers_lock:
@@ -311,7 +323,7 @@ def parallel_launch(kernel, dim, inputs, outputs=(), *, device, threads=None, sp
 
     def scratch(i):
         template = args[i].numpy()
-        host = _take_buffer(template.shape, template.dtype)
+        host = take_buffer(template.shape, template.dtype)
         return host, wp.array(host, dtype=args[i].dtype, device=device, copy=False)
 
     if float_partial:
@@ -353,4 +365,4 @@ def parallel_launch(kernel, dim, inputs, outputs=(), *, device, threads=None, sp
                      threads)
         for k in order:
             for i in partial_idx:
-                _give_back(buffers[k][i][0])
+                give_back_buffer(buffers[k][i][0])

@@ -159,16 +159,19 @@ def shade_adjoint(
     per_light_grad: wp.array2d(dtype=wp.vec3),
     has_per_light: int,
     chunk: int,
+    b0: int,
     value_grad: wp.array2d(dtype=wp.vec3),
     radiance_grad: wp.array(dtype=wp.vec3),
     position_grad: wp.array(dtype=wp.vec3),
 ):
-    """Adjoint of ``shading.shade`` for launch index ``(l, b)``: cells ``[b*chunk, (b+1)*chunk)``.
+    """Adjoint of ``shading.shade`` for launch index ``(l, i)``: cells ``[b*chunk, (b+1)*chunk)``
+    of block ``b = b0 + i`` (CPU threads take slices of the blocks).
 
     Writes ``value_grad[l, c]`` (the cotangent ``g`` of one recorded transmittance) and adds the
     gradients of the light's radiance and (falloff term) position. float64 inside, as ``shade``.
     """
-    l, b = wp.tid()
+    l, i = wp.tid()
+    b = b0 + i
     n = shading_grad.shape[0]
     start = b * chunk
     stop = wp.min(start + chunk, n)

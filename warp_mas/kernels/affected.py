@@ -271,12 +271,14 @@ def shade_window(
     light_radiance: wp.array(dtype=wp.vec3),
     light_falloff: wp.array(dtype=wp.int32),
     combine_weight: float,
+    k0: int,
     per_light: wp.array2d(dtype=wp.vec3),
     shading: wp.array(dtype=wp.vec3),
 ):
     """``warp_mas.kernels.shading.shade`` restricted to the cells of a box window (the same
-    ``shade_cell``, so the values are those of a full shading pass)."""
-    k = wp.tid()
+    ``shade_cell``, so the values are those of a full shading pass); launch index ``i`` shades
+    window cell ``k0 + i`` (CPU threads take slices)."""
+    k = wp.tid() + k0
     z = window_lo[0] + k / (window_shape[1] * window_shape[2])
     y = window_lo[1] + (k / window_shape[2]) % window_shape[1]
     x = window_lo[2] + k % window_shape[2]

@@ -60,22 +60,34 @@ def bresenham_deposit(
     ray_ends: wp.array(dtype=wp.vec3i),
     ray_ids: wp.array(dtype=wp.int32),
     sign: wp.int64,
+    split_axes: wp.vec3i,
     records: wp.array2d(dtype=vec4l),
+    spill: wp.array2d(dtype=vec4l),
 ):
     """Cast ray ``ray_ids[r]`` of light ``l`` for every launch index ``(l, r)``.
 
     Every visited cell multiplies the ray's transmittance by its own ``1 - a`` and then writes
     the modulated ray to the blackboard (``sign`` = +1 adds it, -1 takes it back out). The ray
     ends at its boundary cell, or as soon as every channel is exactly zero.
+
+    A cell that lies on the light cell's plane across an axis flagged in ``split_axes`` writes
+    to ``spill`` instead of ``records``: rays that end on different sides of those planes then
+    share no other cell, so CPU threads can cast them at once (``warp_mas.orthants``). With no
+    axis flagged (and ``spill`` the records themselves) it is the plain deposit.
     """
     l, r = wp.tid()
     p = light_cells[l]
+    home = p
     d, s, n, e = bresenham_start(p, ray_ends[ray_ids[r]])
     t = wp.vec3(1.0, 1.0, 1.0)
     for _step in range(n + 1):
         c = cell_index(p, shape)
         t = wp.cw_mul(t, transmission[c])
-        wp.atomic_add(records, l, c, to_record(t) * sign)
+        if ((split_axes[0] != 0 and p[0] == home[0]) or (split_axes[1] != 0 and p[1] == home[1])
+                or (split_axes[2] != 0 and p[2] == home[2])):
+            wp.atomic_add(spill, l, c, to_record(t) * sign)
+        else:
+            wp.atomic_add(records, l, c, to_record(t) * sign)
         if t[0] == 0.0 and t[1] == 0.0 and t[2] == 0.0:
             break
         p, e = bresenham_step(p, e, d, s, n)

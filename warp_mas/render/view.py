@@ -43,6 +43,7 @@ import warp as wp
 from ..device_scene import absorbing_box
 from ..result import Result
 from ..scene import Scene
+from ..threads import check_threads, parallel_launch, resolve_threads
 from .camera import Camera
 
 wp.set_module_options({"enable_backward": False})
@@ -149,9 +150,12 @@ def render_view_kernel(
     sky_zenith: wp.vec3,
     sky_horizon: wp.vec3,
     sky_ground: wp.vec3,
+    row0: int,
     image: wp.array2d(dtype=wp.vec3),
 ):
-    row, col = wp.tid()
+    # launch index (i, col) renders image row row0 + i (CPU threads take slices of the rows)
+    i, col = wp.tid()
+    row = row0 + i
     h = image.shape[0]
     w = image.shape[1]
     sx = (2.0 * (float(col) + 0.5) / float(w) - 1.0) * tan_half * aspect
@@ -328,8 +332,10 @@ class ViewRenderer:
     shading without uploading it again. Arguments as in ``render_view``.
     """
 
-    def __init__(self, scene: Scene, result, *, opaque_threshold: float = 1.0, device=None):
+    def __init__(self, scene: Scene, result, *, opaque_threshold: float = 1.0, device=None, threads=None):
         _check_scene(scene)
+        #: CPU threads the render kernel is split over (``warp_mas.threads``).
+        self.threads = resolve_threads(threads)
         shading = _shading_of(scene, result)
         self.opaque_threshold = _check_threshold(opaque_threshold)
         self.scene = scene
@@ -355,7 +361,7 @@ class ViewRenderer:
         if tuple(image.shape) != camera.size:
             raise ValueError(f"image has shape {tuple(image.shape)}, but camera.size is {camera.size}")
         forward, right, up = camera.basis()
-        wp.launch(
+        parallel_launch(
             render_view_kernel,
             dim=camera.size,
             inputs=[
@@ -363,10 +369,12 @@ class ViewRenderer:
                 wp.vec3(*camera.position), wp.vec3(*forward), wp.vec3(*right), wp.vec3(*up),
                 float(np.tan(np.radians(camera.fov_deg) * 0.5)), float(camera.aspect), wp.vec3(*self.light),
                 self.opaque_threshold, wp.vec3(*(ambient * self.level)), albedo, exposure,
-                bg_mode, wp.vec3(*bg_flat), wp.vec3(*SKY_ZENITH), wp.vec3(*SKY_HORIZON), wp.vec3(*SKY_GROUND),
+                bg_mode, wp.vec3(*bg_flat), wp.vec3(*SKY_ZENITH), wp.vec3(*SKY_HORIZON), wp.vec3(*SKY_GROUND), 0,
             ],
             outputs=[image],
             device=self.device,
+            threads=self.threads,
+            offset="row0",
         )
         return image
 
@@ -392,6 +400,7 @@ def render_view(
     albedo: float = 0.5,
     opaque_threshold: float = 1.0,
     device=None,
+    threads: int | None = None,
 ) -> np.ndarray:
     """Render a camera view of a 3D scene lit by its propagated shading.
 
@@ -420,6 +429,9 @@ def render_view(
         In ``(0, 1]``: a cell whose absorption is at least this in every channel is a surface.
     device : str, optional
         Warp device; default Warp's default device.
+    threads : int, optional
+        CPU threads the render is split over (by image rows); default ``WARP_MAS_THREADS``,
+        else every CPU this process may use. The image is the same for every thread count.
 
     Returns
     -------
@@ -438,5 +450,6 @@ def render_view(
     _check_options(exposure, ambient, albedo)
     _check_threshold(opaque_threshold)
     _background(background)
-    renderer = ViewRenderer(scene, result, opaque_threshold=opaque_threshold, device=device)
+    check_threads(threads)
+    renderer = ViewRenderer(scene, result, opaque_threshold=opaque_threshold, device=device, threads=threads)
     return renderer.render(camera, background=background, exposure=exposure, ambient=ambient, albedo=albedo)

@@ -1,0 +1,77 @@
+"""Host (CPU) arrays reused from one call to the next.
+
+A fresh large NumPy array costs a page fault per 4 KiB page the first time each page is
+written (with the kernel zeroing it), which on a 512^2 grid is a large part of a whole
+``propagate``. The arrays handed out here (the blackboard records, the shading outputs) are
+remembered; a later call takes one of the same shape and type back once nothing else refers to
+it any more: no ``Result``, Warp array or NumPy view of it is alive (its reference count says
+so). An array that is still in use is never handed out twice.
+
+At most :data:`KEEP_BYTES` are remembered; :func:`release` forgets them all.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+
+import numpy as np
+
+#: Bytes of arrays remembered at most (arrays in use by a Result count too).
+KEEP_BYTES = 512 << 20
+
+#: Arrays smaller than this are not worth remembering.
+MIN_BYTES = 1 << 20
+
+_lock = threading.Lock()
+_kept: list[np.ndarray] = []
+
+
+def _free_at(i: int) -> bool:
+    """Whether ``_kept[i]`` is referred to by nothing but the list (``getrefcount`` counts
+    the list and its own argument)."""
+    return sys.getrefcount(_kept[i]) <= 2
+
+
+def take(shape, dtype, *, zero: bool) -> np.ndarray:
+    """A C-contiguous array of ``shape`` and ``dtype``: a remembered one that is free (zeroed
+    when ``zero``), else a new one (``np.zeros`` or ``np.empty``). It is remembered for later."""
+    shape = tuple(int(n) for n in shape)
+    dtype = np.dtype(dtype)
+    nbytes = int(np.prod(shape)) * dtype.itemsize
+    if nbytes < MIN_BYTES:
+        return np.zeros(shape, dtype) if zero else np.empty(shape, dtype)
+    with _lock:
+        for i in range(len(_kept)):
+            if _kept[i].shape == shape and _kept[i].dtype == dtype and _free_at(i):
+                array = _kept[i]
+                break
+        else:
+            array = None
+            held = sum(a.nbytes for a in _kept)
+            if held + nbytes > KEEP_BYTES:  # forget free arrays, oldest first, to make room
+                i = 0
+                while i < len(_kept) and held + nbytes > KEEP_BYTES:
+                    if _free_at(i):
+                        held -= _kept.pop(i).nbytes
+                    else:
+                        i += 1
+            fresh = np.zeros(shape, dtype) if zero else np.empty(shape, dtype)
+            if held + nbytes <= KEEP_BYTES:
+                _kept.append(fresh)
+            return fresh
+    if zero:
+        array.fill(0)
+    return array
+
+
+def release():
+    """Forget every remembered array (those still in use live on with their users)."""
+    with _lock:
+        _kept.clear()
+
+
+def kept_bytes() -> int:
+    """Bytes of the arrays remembered now."""
+    with _lock:
+        return sum(a.nbytes for a in _kept)

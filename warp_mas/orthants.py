@@ -1,0 +1,113 @@
+"""Bresenham rays grouped by the orthant of their end around the light: scatters that CPU
+threads can run at the same time without sharing memory.
+
+A Bresenham ray moves monotonically along every axis, so a ray from light cell ``L`` to an end
+cell ``E`` with ``E_i >= L_i`` only visits cells with ``p_i >= L_i``, and one with ``E_i < L_i``
+only cells with ``p_i <= L_i``. Group a light's rays by the side of ``L`` their end lies on,
+along every axis the grid extends in (4 groups in 2D, 8 in 3D): two groups then share no cell
+except on the light's planes ``p_i == L_i``. The deposit kernel
+(``warp_mas.kernels.bresenham.bresenham_deposit``) writes the cells of those planes to a
+``spill`` copy of the records; each thread has its own, and only their planes are added into
+the blackboard afterwards (integers: exact, in any order). The rest goes straight into the
+blackboard, and no two threads ever write the same record: the blackboard is bit-identical
+to a one-thread cast.
+
+Different lights never share a record, so the tasks are (light, group) pairs, handed out
+largest first (their work is the summed ray lengths). How far this scales depends on the
+light: one in the middle of a 3D room gives 8 groups of similar work, one in a corner one.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import warp as wp
+
+from . import threads as th
+from .kernels import bresenham as kb
+
+#: No axis flagged: the plain deposit (spill = the records themselves).
+NO_SPLIT = (0, 0, 0)
+
+
+def split_axes(shape3) -> tuple[int, int, int]:
+    """The axes the groups split along: every axis with more than one cell."""
+    return tuple(int(n > 1) for n in shape3)
+
+
+def tasks(light_cells: np.ndarray, ray_ends: np.ndarray, ray_ids: np.ndarray, axes) -> list[tuple]:
+    """``(work, light, ids)`` for every non-empty (light, group), largest work first.
+
+    ``ids`` are the ray ids of the group in their original order (neighbouring rays stay
+    neighbours, which keeps the deposits' cache locality); ``work`` their summed lengths.
+    """
+    ends = ray_ends[ray_ids]
+    out = []
+    for l, home in enumerate(light_cells):
+        code = np.zeros(len(ray_ids), np.int64)
+        for i in range(3):
+            if axes[i]:
+                code |= (ends[:, i] >= home[i]).astype(np.int64) << i
+        length = np.abs(ends - home).max(axis=1) + 1
+        for group in np.unique(code):
+            chosen = code == group
+            out.append((int(length[chosen].sum()), l, np.ascontiguousarray(ray_ids[chosen], dtype=np.int32)))
+    out.sort(key=lambda task: -task[0])
+    return out
+
+
+def _reduce_planes(records: np.ndarray, spills: list[np.ndarray], light_cells: np.ndarray, shape3, axes):
+    """Add the light planes of every spill into ``records`` (both ``(n_lights, n_cells, 4)``
+    int64) and zero them there; cells where planes cross are added once (the first plane
+    zeroes them)."""
+    grid = tuple(int(n) for n in shape3)
+    for spill in spills:
+        for l, home in enumerate(light_cells):
+            target = records[l].reshape(grid + (4,))
+            source = spill[l].reshape(grid + (4,))
+            for i in range(3):
+                if axes[i]:
+                    index = (slice(None),) * i + (int(home[i]),)
+                    t, s = target[index], source[index]
+                    np.add(t, s, out=t)
+                    s.fill(0)
+
+
+def cast_in_groups(transmission: wp.array, shape3, light_cells: wp.array, light_cells_np: np.ndarray,
+                   ray_ends: wp.array, ray_ends_np: np.ndarray, ray_ids: wp.array, sign: int,
+                   records: wp.array, threads: int):
+    """Cast the rays ``ray_ids`` of every light (as ``bresenham_deposit`` over ``(n_lights,
+    n_ids)``) on CPU threads, one (light, group) task at a time per thread."""
+    device = records.device
+    axes = split_axes(shape3)
+    shape_vec = wp.vec3i(*shape3)
+    work = tasks(light_cells_np, ray_ends_np, ray_ids.numpy(), axes)
+    workers = min(threads, len(work))
+    host = records.numpy()
+    if not host.flags.c_contiguous:
+        raise ValueError("the records must be a contiguous array")
+    spills = [th.take_buffer(host.shape, host.dtype) for _ in range(workers)]
+    spill_arrays = [wp.array(s, dtype=records.dtype, device=device, copy=False) for s in spills]
+    wp.load_module(kb.bresenham_deposit.module, device=device)
+    ids_arrays = [wp.array(ids, dtype=wp.int32, device=device) for _w, _l, ids in work]
+    lock, cursor = threading.Lock(), [0]
+
+    def run(worker):
+        while True:
+            with lock:
+                k = cursor[0]
+                cursor[0] += 1
+            if k >= len(work):
+                return
+            _w, l, ids = work[k]
+            wp.launch(kb.bresenham_deposit, dim=(1, len(ids)),
+                      inputs=[transmission, shape_vec, light_cells[l:l + 1], ray_ends, ids_arrays[k], wp.int64(sign),
+                              wp.vec3i(*axes)],
+                      outputs=[records[l:l + 1], spill_arrays[worker][l:l + 1]], device=device, record_tape=False)
+
+    th.run_workers(run, workers)
+    _reduce_planes(host, spills, light_cells_np, shape3, axes)
+    del spill_arrays
+    for s in spills:
+        th.give_back_buffer(s)
