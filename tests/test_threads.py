@@ -1,0 +1,294 @@
+"""CPU threads (``warp_mas.threads``, ``warp_mas.orthants``): the same bits for every thread
+count, and the thread count checked and taken from where the docs say.
+
+Every comparison is between runs of the same input with 1, 2 and 3 threads, which must agree
+bit for bit: a piece of a launch that is lost, done twice, shifted, or summed in an order that
+depends on the thread count shows up as a difference. That the one-thread results are right is
+what the rest of the suite checks (reference agents, analytic answers, finite differences).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import warp as wp
+
+import warp_mas as wm
+from warp_mas import host_buffers
+from warp_mas import threads as th
+from warp_mas.cli import main as cli_main
+from warp_mas.device_scene import DeviceScene
+from warp_mas.incremental import Propagator
+from warp_mas.kernels import bresenham as kb
+from warp_mas.objects import Box, Disk, Sphere, rasterize
+from warp_mas.orthants import split_axes, tasks
+
+from devices import DEVICE
+
+THREADS = (1, 2, 3)
+MATERIALS = [(1.0, 1.0, 1.0), (0.4, 0.4, 0.4), (0.9, 0.3, 0.05), (0.05, 0.6, 0.6)]
+
+
+def scene_2d(lights) -> wm.Scene:
+    shape = (45, 52)
+    objects = [Box(min=(14, 6), max=(18, 26), material=MATERIALS[1]),
+               Disk(center=(26.3, 30.2), radius=4.6, material=MATERIALS[0]),
+               Box(min=(32, 8), max=(35, 44), material=MATERIALS[2]),
+               Disk(center=(10.5, 38.0), radius=3.2, material=MATERIALS[3])]
+    return wm.Scene(absorption=rasterize(objects, shape), lights=[wm.PointLight(position=p) for p in lights],
+                    objects=objects)
+
+
+def scene_3d(lights) -> wm.Scene:
+    shape = (18, 21, 23)
+    objects = [Box(min=(0, 0, 0), max=(2, 21, 23)),
+               Sphere(center=(7.0, 8.2, 7.5), radius=3.6, material=MATERIALS[2]),
+               Box(min=(2, 13, 14), max=(11, 16, 17), material=MATERIALS[3])]
+    return wm.Scene(absorption=rasterize(objects, shape), lights=[wm.PointLight(position=p) for p in lights],
+                    objects=objects)
+
+
+# light sets: one in the middle (every orthant busy), one in a corner (one orthant), two lights
+# (fewer than 3 threads: split by orthant), four (split by light at 2 threads)
+LIGHTS_2D = {"middle": [(22.4, 25.7)], "corner": [(0.5, 51.2)], "two": [(2.5, 24.5), (30.2, 3.7)],
+             "four": [(2.5, 24.5), (30.2, 3.7), (40.1, 40.1), (20.5, 20.5)]}
+LIGHTS_3D = {"middle": [(9.3, 10.6, 11.2)], "two": [(16.5, 10.2, 11.5), (3.2, 3.5, 18.5)],
+             "four": [(16.5, 10.2, 11.5), (3.2, 3.5, 18.5), (9.0, 19.5, 2.5), (12.2, 12.2, 12.2)]}
+
+
+def cases():
+    for name, lights in LIGHTS_2D.items():
+        yield pytest.param(scene_2d, lights, id=f"2d-{name}")
+    for name, lights in LIGHTS_3D.items():
+        yield pytest.param(scene_3d, lights, id=f"3d-{name}")
+
+
+def assert_same_result(a, b):
+    np.testing.assert_array_equal(a.shading, b.shading)
+    if a.per_light is not None:
+        np.testing.assert_array_equal(a.per_light, b.per_light)
+        np.testing.assert_array_equal(a.blackboard.records.numpy(), b.blackboard.records.numpy())
+    assert a.stats["work"] == b.stats["work"]
+
+
+@pytest.mark.parametrize("method", ["bresenham", "exact"])
+@pytest.mark.parametrize("make, lights", list(cases()))
+def test_propagate_is_bit_identical_for_every_thread_count(make, lights, method):
+    scene = make(lights)
+    results = [wm.propagate(scene, method, device=DEVICE, threads=t) for t in THREADS]
+    for other in results[1:]:
+        assert_same_result(results[0], other)
+    assert results[0].shading.any()
+
+
+@pytest.mark.parametrize("method", ["bresenham", "exact"])
+def test_batched_lights_are_bit_identical_for_every_thread_count(method):
+    scene = scene_2d(LIGHTS_2D["four"])
+    results = [wm.propagate(scene, method, device=DEVICE, per_light=False, threads=t) for t in THREADS]
+    for other in results[1:]:
+        assert_same_result(results[0], other)
+
+
+@pytest.mark.parametrize("make, lights", list(cases()))
+def test_orthant_groups_share_only_the_light_planes(make, lights):
+    """Cast every (light, group) task alone: outside the light's planes no two tasks write the
+    same record, and the spill copy holds nothing but plane cells. This is what lets threads
+    cast them at once without racing (a race would only show now and then)."""
+    scene = make(lights)
+    ds = DeviceScene(scene, DEVICE, threads=1)
+    axes = split_axes(ds.shape3)
+    work = tasks(ds.light_cells_np, ds.ray_ends_np, np.arange(ds.n_rays, dtype=np.int32), axes)
+    assert sum(len(ids) for _w, _l, ids in work) == ds.n_lights * ds.n_rays
+    owner = np.full((ds.n_lights, ds.n_cells), -1)
+    for k, (_w, l, ids) in enumerate(work):
+        records = wp.zeros((1, ds.n_cells), dtype=kb.vec4l, device=DEVICE)
+        spill = wp.zeros((1, ds.n_cells), dtype=kb.vec4l, device=DEVICE)
+        wp.launch(kb.bresenham_deposit, dim=(1, len(ids)),
+                  inputs=[ds.transmission, ds.shape_vec, ds.light_cells[l:l + 1], ds.ray_ends,
+                          wp.array(ids, dtype=wp.int32, device=DEVICE), wp.int64(1), wp.vec3i(*axes)],
+                  outputs=[records, spill], device=DEVICE)
+        home = ds.light_cells_np[l]
+        cells = np.stack(np.unravel_index(np.arange(ds.n_cells), ds.shape3), axis=1)
+        on_plane = np.any((cells == home) & np.array(axes, bool), axis=1)
+        written = records.numpy()[0, :, 3] != 0
+        spilled = spill.numpy()[0, :, 3] != 0
+        assert not (written & on_plane).any()
+        assert not (spilled & ~on_plane).any()
+        assert (owner[l][written] == -1).all(), "two groups wrote the same record"
+        owner[l][written] = k
+
+
+@pytest.mark.parametrize("method", ["bresenham", "exact"])
+@pytest.mark.parametrize("make, lights", [pytest.param(scene_2d, LIGHTS_2D["two"], id="2d"),
+                                          pytest.param(scene_3d, LIGHTS_3D["two"][:1], id="3d")])
+def test_incremental_frames_are_bit_identical_for_every_thread_count(make, lights, method):
+    scene = make(lights)
+    moves = [(1, (0.0, 2.0)), (0, (1.0, -1.5)), (1, (-2.0, 3.0))] if scene.ndim == 2 else \
+        [(1, (0.0, 1.5, -1.0)), (2, (1.0, -2.0, 0.0)), (1, (-1.0, 0.0, 2.5))]
+    frames = {}
+    for t in THREADS:
+        prop = Propagator(scene, method, device=DEVICE, threads=t, memory_cap_bytes=float("inf"))
+        out = [prop.run()]
+        for index, offset in moves:
+            prop.move_object(index, offset)
+            out.append(prop.run())
+        prop.undo()
+        out.append(prop.run())
+        frames[t] = out
+    assert not any(r.stats["full"] for r in frames[1][1:])  # the frames (and the undo) were incremental
+    assert all(r.stats["work"] > 0 for r in frames[1][1:])
+    for t in THREADS[1:]:
+        for a, b in zip(frames[1], frames[t]):
+            assert_same_result(a, b)
+
+
+GRADIENT_CASES = [pytest.param(scene_2d, LIGHTS_2D["two"], id="2d-two"),
+                  pytest.param(scene_2d, LIGHTS_2D["middle"], id="2d-middle"),
+                  pytest.param(scene_3d, LIGHTS_3D["middle"], id="3d-middle")]
+
+
+@pytest.mark.parametrize("method", ["bresenham", "exact"])
+@pytest.mark.parametrize("make, lights", GRADIENT_CASES)
+def test_gradients_are_bit_identical_for_every_thread_count(make, lights, method):
+    scene = make(lights)
+    scene = scene.replace(absorption=np.where(scene.absorption == 0, np.float32(0.01), scene.absorption))
+    rng = np.random.default_rng(7)
+    cot = rng.normal(size=scene.shape + (3,)).astype(np.float32)
+    plc = rng.normal(size=(len(lights),) + scene.shape + (3,)).astype(np.float32)
+    grads = [wm.vjp(scene, cot, method, device=DEVICE, per_light_cotangent=plc, threads=t) for t in THREADS]
+    assert np.abs(grads[0]["absorption"]).max() > 0
+    for other in grads[1:]:
+        assert set(other) == set(grads[0])
+        for key in grads[0]:
+            np.testing.assert_array_equal(grads[0][key], other[key], err_msg=key)
+
+
+def test_camera_view_is_bit_identical_for_every_thread_count():
+    scene = scene_3d(LIGHTS_3D["two"])
+    result = wm.propagate(scene, device=DEVICE)
+    camera = wm.Camera.from_scene(scene).replace(size=(37, 53))
+    images = [wm.render_view(scene, result, camera, device=DEVICE, threads=t) for t in THREADS]
+    assert images[0].std() > 0
+    for other in images[1:]:
+        np.testing.assert_array_equal(images[0], other)
+
+
+# --------------------------------------------------------------------------- the thread count
+
+
+@pytest.mark.parametrize("bad, error", [(0, ValueError), (-2, ValueError), (1.5, TypeError), (True, TypeError),
+                                        ("2", TypeError)])
+def test_bad_thread_counts_are_refused_before_any_work(bad, error):
+    scene = scene_2d(LIGHTS_2D["middle"])
+    calls = [lambda: wm.propagate(scene, device=DEVICE, threads=bad),
+             lambda: Propagator(scene, device=DEVICE, threads=bad),
+             lambda: wm.vjp(scene, np.ones(scene.shape + (3,), np.float32), device=DEVICE, threads=bad)]
+    for call in calls:
+        with pytest.raises(error, match="threads"):
+            call()
+    scene3 = scene_3d(LIGHTS_3D["middle"])
+    with pytest.raises(error, match="threads"):
+        wm.render_view(scene3, np.zeros(scene3.shape + (3,), np.float32), device=DEVICE, threads=bad)
+
+
+def test_default_thread_count_comes_from_the_environment(monkeypatch):
+    monkeypatch.setenv(th.ENV_THREADS, "3")
+    assert th.default_threads() == 3
+    assert DeviceScene(scene_2d(LIGHTS_2D["middle"]), DEVICE).threads == 3
+    assert DeviceScene(scene_2d(LIGHTS_2D["middle"]), DEVICE, threads=1).threads == 1
+    monkeypatch.delenv(th.ENV_THREADS)
+    assert th.default_threads() == th.available_cpus() >= 1
+    for bad in ("0", "two", "-1"):
+        monkeypatch.setenv(th.ENV_THREADS, bad)
+        with pytest.raises(ValueError, match=th.ENV_THREADS):
+            wm.propagate(scene_2d(LIGHTS_2D["middle"]), device=DEVICE)
+
+
+def test_cli_threads_option(tmp_path, capsys):
+    scene = tmp_path / "s.toml"
+    scene.write_text('[grid]\nshape = [16, 20]\n[[lights]]\nposition = [2.5, 10.5]\n')
+    out = tmp_path / "out"
+    assert cli_main(["render", str(scene), "-o", str(out), "--threads", "0"]) == 2
+    assert "--threads" in capsys.readouterr().err
+    assert not out.exists()
+    assert cli_main(["render", str(scene), "-o", str(out), "--threads", "2"]) == 0
+    assert (out / "s.exr").is_file()
+
+
+# --------------------------------------------------------------------------- the helpers
+
+
+@wp.kernel
+def add_squares(values: wp.array(dtype=wp.float32), slot_of: wp.array(dtype=wp.int32),
+                out: wp.array(dtype=wp.float32)):
+    i = wp.tid()
+    wp.atomic_add(out, slot_of[i], values[i] * values[i])
+
+
+@wp.kernel
+def count_slots(values: wp.array(dtype=wp.int64), slot_of: wp.array(dtype=wp.int32), out: wp.array(dtype=wp.int64)):
+    i = wp.tid()
+    wp.atomic_add(out, slot_of[i], values[i])
+
+
+def test_parallel_launch_sums_float_scatters_in_a_fixed_order():
+    rng = np.random.default_rng(3)
+    n = 20000
+    values = wp.array(rng.normal(size=n).astype(np.float32) * 1e3, dtype=wp.float32, device="cpu")
+    slots = wp.array(rng.integers(0, 7, n).astype(np.int32), dtype=wp.int32, device="cpu")
+    outs = []
+    for t in THREADS:
+        out = wp.zeros(7, dtype=wp.float32, device="cpu")
+        th.parallel_launch(add_squares, dim=(n,), inputs=[values, slots], outputs=[out], device="cpu", threads=t,
+                           sliced={"values": 0, "slot_of": 0}, partial=("out",), pieces=5)
+        outs.append(out.numpy())
+    for other in outs[1:]:
+        np.testing.assert_array_equal(outs[0], other)
+    expected = np.zeros(7)
+    np.add.at(expected, slots.numpy(), values.numpy().astype(np.float64) ** 2)
+    np.testing.assert_allclose(outs[0], expected, rtol=1e-5)
+    with pytest.raises(ValueError, match="pieces"):
+        th.parallel_launch(add_squares, dim=(n,), inputs=[values, slots], outputs=[out], device="cpu", threads=2,
+                           sliced={"values": 0, "slot_of": 0}, partial=("out",))
+
+
+def test_parallel_launch_integer_scatter_is_exact_and_leaves_scratch_zero():
+    n = 50000
+    slots = wp.array((np.arange(n) * 7919 % 1000).astype(np.int32), dtype=wp.int32, device="cpu")
+    values = wp.array(np.arange(n, dtype=np.int64) ** 2, dtype=wp.int64, device="cpu")
+    expected = np.zeros(1000, np.int64)
+    np.add.at(expected, slots.numpy(), values.numpy())
+    for t in THREADS:
+        out = wp.zeros(1000, dtype=wp.int64, device="cpu")
+        th.parallel_launch(count_slots, dim=(n,), inputs=[values, slots], outputs=[out], device="cpu", threads=t,
+                           sliced={"values": 0, "slot_of": 0}, partial=("out",))
+        np.testing.assert_array_equal(out.numpy(), expected)
+    for kept in th._buffers.values():
+        for buffer in kept:
+            assert not buffer.any()
+
+
+def test_bounds_cover_the_range_once():
+    for n in (0, 1, 5, 17):
+        for pieces in (1, 2, 3, 8, 40):
+            ranges = th.bounds(n, pieces)
+            assert [i for lo, hi in ranges for i in range(lo, hi)] == list(range(n))
+            assert len(ranges) == max(1, min(pieces, n))
+
+
+def test_host_buffers_are_reused_only_once_free():
+    shape = (host_buffers.MIN_BYTES // 8 + 1,)
+    first = host_buffers.take(shape, np.float64, zero=True)
+    first[:] = 5.0
+    second = host_buffers.take(shape, np.float64, zero=True)
+    assert second is not first and not second.any()  # the first is still held
+    del second
+    again = host_buffers.take(shape, np.float64, zero=True)
+    assert again is not first
+    view = first[10:]
+    del first
+    third = host_buffers.take(shape, np.float64, zero=True)
+    assert third.base is None and not np.shares_memory(third, view)  # a view keeps it in use
+    del view
+    host_buffers.release()
+    assert host_buffers.kept_bytes() == 0
