@@ -3,7 +3,11 @@
     python benchmarks/run.py --quick          # under about two minutes on one CPU core
     python benchmarks/run.py                  # every case, 256^3 included
     python benchmarks/run.py --only propagate # one group: propagate, breakdown, 3d, gradients,
-                                              # incremental, render
+                                              # incremental, render, threads
+    WARP_MAS_THREADS=N python benchmarks/run.py --only threads  # 1 and N CPU threads side by side
+
+Every Warp row runs with the default thread count (``WARP_MAS_THREADS``, else every CPU this
+process may use) unless it says ``threads``.
 
 Propagation rows: ``case``, ``impl`` (reference, numpy, warp-cpu, warp-cuda where a GPU exists;
 ``warp-cpu`` is the whole ``wm.propagate`` with shading and copies back, ``warp-cpu-blackboard``
@@ -35,24 +39,11 @@ import warp_mas as wm  # noqa: E402
 from warp_mas.numpy_baseline import bresenham_blackboard  # noqa: E402
 from warp_mas.reference import reference_propagate  # noqa: E402
 
-from common import best_of, room_2d  # noqa: E402
+from common import best_of, medium_3d, room_2d  # noqa: E402
 
 
 def emit(row: dict):
     print(json.dumps(row), flush=True)
-
-
-def medium_3d(n: int, n_lights: int) -> wm.Scene:
-    """A 3D room with an opaque floor and box and a semi-opaque coloured sphere of glass."""
-    a = np.zeros((n, n, n, 3), np.float32)
-    a[: max(1, n // 16)] = 1.0  # floor (z is up)
-    a[n // 16: n // 3, n // 5: n // 3, n // 5: n // 3] = 1.0
-    z, y, x = np.meshgrid(*[np.arange(n) + 0.5] * 3, indexing="ij")
-    ball = (z - 0.45 * n) ** 2 + (y - 0.6 * n) ** 2 + (x - 0.55 * n) ** 2 < (0.2 * n) ** 2
-    a[ball] = (0.02, 0.08, 0.2)
-    xs = np.linspace(0.3 * n, 0.7 * n, int(np.ceil(np.sqrt(n_lights))))
-    lights = [wm.PointLight((0.92 * n, float(yy), float(xx))) for yy in xs for xx in xs][:n_lights]
-    return wm.Scene(a, lights, name=f"medium3d_{n}")
 
 
 def warp_impls():
@@ -222,6 +213,7 @@ GROUPS = {
     "gradients": lambda quick: bench_module("bench_gradients", quick),
     "incremental": lambda quick: bench_module("bench_incremental", quick),
     "render": lambda quick: bench_module("bench_render", quick),
+    "threads": lambda quick: bench_module("bench_threads", quick),
 }
 
 

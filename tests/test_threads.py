@@ -106,7 +106,7 @@ def test_orthant_groups_share_only_the_light_planes(make, lights):
         wp.launch(kb.bresenham_deposit, dim=(1, len(ids)),
                   inputs=[ds.transmission, ds.shape_vec, ds.light_cells[l:l + 1], ds.ray_ends,
                           wp.array(ids, dtype=wp.int32, device=DEVICE), wp.int64(1), wp.vec3i(*axes)],
-                  outputs=[records, spill], device=DEVICE)
+                  outputs=[records, spill, wp.zeros((1, ds.n_rays), dtype=wp.int32, device=DEVICE)], device=DEVICE)
         home = ds.light_cells_np[l]
         cells = np.stack(np.unravel_index(np.arange(ds.n_cells), ds.shape3), axis=1)
         on_plane = np.any((cells == home) & np.array(axes, bool), axis=1)

@@ -12,6 +12,7 @@ import copy
 import numpy as np
 import warp as wp
 
+from . import host_buffers
 from .kernels.exact import brick_count, mark_bricks
 from .kernels.shading import FALLOFF_CODES
 from .rays import boundary_cells, light_cells, volume_positions, volume_shape
@@ -19,9 +20,10 @@ from .scene import Scene
 from .threads import resolve_threads
 
 
-def transmission_of(absorption: np.ndarray) -> np.ndarray:
-    """``1 - a`` per cell in float32, the factor of one Bresenham step (one pass, a new array)."""
-    return np.subtract(np.float32(1.0), absorption, dtype=np.float32)
+def transmission_of(absorption: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """``1 - a`` per cell in float32, the factor of one Bresenham step (one pass, into ``out``
+    or a new array)."""
+    return np.subtract(np.float32(1.0), absorption, dtype=np.float32, out=out)
 
 
 #: Extinction standing for ``a = 1``: ``exp(-1e30 * l)`` is 0 for any length above 1e-28, and a
@@ -99,6 +101,7 @@ class DeviceScene:
         self.light_radiance = wp.array(radiance, dtype=wp.vec3, device=self.device)
         self.light_falloff = wp.array(falloff, dtype=wp.int32, device=self.device)
         self._ray_ends = None
+        self._ray_steps = None
         self._all_rays = None
         self._all_cells = None
         self.set_absorption(scene.absorption)
@@ -115,6 +118,7 @@ class DeviceScene:
         for name in ("light_positions_np", "light_cells_np", "radiance_np", "light_positions", "light_positions64",
                      "light_cells", "light_radiance", "light_falloff"):
             setattr(sub, name, getattr(self, name)[lo:hi])
+        sub._ray_steps = None if self._ray_steps is None else self._ray_steps[lo:hi]
         return sub
 
     def set_absorption(self, absorption: np.ndarray):
@@ -131,7 +135,9 @@ class DeviceScene:
         """``1 - a`` per cell, ``(n_cells,)`` vec3: what one Bresenham step multiplies by."""
         if self._transmission is None:
             flat = self.absorption_np.reshape(self.n_cells, 3)
-            self._transmission = upload_vec3(transmission_of(flat), self.device)
+            # on the CPU into a host array an earlier call left free (no page faults)
+            out = host_buffers.take(flat.shape, np.float32, zero=False) if self.device.is_cpu else None
+            self._transmission = upload_vec3(transmission_of(flat, out), self.device)
         return self._transmission
 
     @property
@@ -174,6 +180,14 @@ class DeviceScene:
         if self._ray_ends is None:
             self._ray_ends = wp.array(self.ray_ends_np, dtype=wp.vec3i, device=self.device)
         return self._ray_ends
+
+    @property
+    def ray_steps(self) -> wp.array:
+        """Cells each light's ray wrote at its last cast, ``(n_lights, n_rays)`` int32 (written
+        by ``bresenham_deposit``): the work count without a pass over the blackboard."""
+        if self._ray_steps is None:
+            self._ray_steps = wp.zeros((self.n_lights, self.n_rays), dtype=wp.int32, device=self.device)
+        return self._ray_steps
 
     @property
     def n_rays(self) -> int:

@@ -672,12 +672,14 @@ class Propagator:
             view = SimpleNamespace(device=ds.device, shape_vec=ds.shape_vec, ray_ends=ds.ray_ends, ray_ends_np=ds.ray_ends_np,
                                    light_cells=ds.light_cells, light_positions=ds.light_positions,
                                    shape3=ds.shape3, n_cells=ds.n_cells, light_cells_np=ds.light_cells_np,
-                                   n_lights=ds.n_lights, jitter=ds.jitter, threads=ds.threads)
+                                   n_lights=ds.n_lights, jitter=ds.jitter, threads=ds.threads,
+                                   ray_steps=ds.ray_steps if self.method == "bresenham" else None)
         else:
             view = SimpleNamespace(device=ds.device, shape_vec=ds.shape_vec, ray_ends=ds.ray_ends, ray_ends_np=ds.ray_ends_np,
                                    light_cells=ds.light_cells[l:l + 1], light_positions=ds.light_positions[l:l + 1],
                                    shape3=ds.shape3, n_cells=ds.n_cells, light_cells_np=ds.light_cells_np[l:l + 1],
-                                   n_lights=1, jitter=ds.jitter, threads=ds.threads)
+                                   n_lights=1, jitter=ds.jitter, threads=ds.threads,
+                                   ray_steps=ds.ray_steps[l:l + 1] if self.method == "bresenham" else None)
         view.transmission = field_array
         view.extinction = field_array
         view.box_lo, view.box_hi = wp.vec3i(*self._box[0]), wp.vec3i(*self._box[1])

@@ -76,7 +76,7 @@ def _reduce_planes(records: np.ndarray, spills: list[np.ndarray], light_cells: n
 
 def cast_in_groups(transmission: wp.array, shape3, light_cells: wp.array, light_cells_np: np.ndarray,
                    ray_ends: wp.array, ray_ends_np: np.ndarray, ray_ids: wp.array, sign: int,
-                   records: wp.array, threads: int):
+                   records: wp.array, ray_steps: wp.array, threads: int):
     """Cast the rays ``ray_ids`` of every light (as ``bresenham_deposit`` over ``(n_lights,
     n_ids)``) on CPU threads, one (light, group) task at a time per thread."""
     device = records.device
@@ -104,7 +104,8 @@ def cast_in_groups(transmission: wp.array, shape3, light_cells: wp.array, light_
             wp.launch(kb.bresenham_deposit, dim=(1, len(ids)),
                       inputs=[transmission, shape_vec, light_cells[l:l + 1], ray_ends, ids_arrays[k], wp.int64(sign),
                               wp.vec3i(*axes)],
-                      outputs=[records[l:l + 1], spill_arrays[worker][l:l + 1]], device=device, record_tape=False)
+                      outputs=[records[l:l + 1], spill_arrays[worker][l:l + 1], ray_steps[l:l + 1]], device=device,
+                      record_tape=False)
 
     th.run_workers(run, workers)
     _reduce_planes(host, spills, light_cells_np, shape3, axes)

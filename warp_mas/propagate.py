@@ -62,19 +62,19 @@ def cast_bresenham(dscene: DeviceScene, blackboard: Blackboard, ray_ids: wp.arra
     threads = dscene.threads if dscene.device.is_cpu else 1
     if threads > 1 and not enough_lights(dscene.n_lights, threads):
         cast_in_groups(transmission, dscene.shape3, dscene.light_cells, dscene.light_cells_np, dscene.ray_ends,
-                       dscene.ray_ends_np, ray_ids, sign, blackboard.records, threads)
+                       dscene.ray_ends_np, ray_ids, sign, blackboard.records, dscene.ray_steps, threads)
         return
     parallel_launch(
         kb.bresenham_deposit,
         dim=(dscene.n_lights, ray_ids.shape[0]),
         inputs=[transmission, dscene.shape_vec, dscene.light_cells, dscene.ray_ends, ray_ids, wp.int64(sign),
                 wp.vec3i(*NO_SPLIT)],
-        outputs=[blackboard.records, blackboard.records],
+        outputs=[blackboard.records, blackboard.records, dscene.ray_steps],
         device=dscene.device,
         threads=threads,
         record_tape=record_tape,
         split_axis=0,
-        sliced={"light_cells": 0, "records": 0, "spill": 0},
+        sliced={"light_cells": 0, "records": 0, "spill": 0, "ray_steps": 0},
     )
 
 
@@ -143,6 +143,11 @@ def shade(dscene: DeviceScene, blackboard: Blackboard, combine: str, per_light=N
         shading = empty_vec3((dscene.n_cells,), dscene.device)
     launch_shade(dscene, blackboard, dscene.light_radiance, weight, per_light, shading)
     return per_light, shading
+
+
+def bresenham_work(dscene: DeviceScene) -> int:
+    """Cells written by the last cast of every ray of ``dscene`` (its ``ray_steps``)."""
+    return int(dscene.ray_steps.numpy().sum(dtype=np.int64))
 
 
 def exact_work(dscene: DeviceScene, cell_ids: np.ndarray | None, samples: int) -> int:
@@ -237,7 +242,7 @@ def propagate_combined(dscene: DeviceScene, method: str, combine: str, samples: 
         shade(sub, blackboard, combine, per_light, part, n_lights_total=dscene.n_lights)
         parallel_launch(ks.accumulate, dim=(dscene.n_cells,), inputs=[part], outputs=[total], device=dscene.device,
                         threads=dscene.threads, sliced={"part": 0, "total": 0})
-        work += blackboard.total_count() if method == "bresenham" else exact_work(sub, None, samples)
+        work += bresenham_work(sub) if method == "bresenham" else exact_work(sub, None, samples)
         if progress is not None:
             wp.synchronize_device(dscene.device)
             progress(min(lo + batch, dscene.n_lights), dscene.n_lights)
@@ -305,6 +310,6 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
     result = make_result(dscene, blackboard, per_light, shading, scene=scene, method=method, combine=combine,
                          samples=samples, stats={})
     seconds = time.perf_counter() - start
-    work = blackboard.total_count() if method == "bresenham" else exact_work(dscene, None, samples)
+    work = bresenham_work(dscene) if method == "bresenham" else exact_work(dscene, None, samples)
     result.stats = {"seconds": seconds, "work": work, "full": True, "device": str(dscene.device)}
     return result

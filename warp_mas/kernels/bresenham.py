@@ -63,6 +63,7 @@ def bresenham_deposit(
     split_axes: wp.vec3i,
     records: wp.array2d(dtype=vec4l),
     spill: wp.array2d(dtype=vec4l),
+    ray_steps: wp.array2d(dtype=wp.int32),
 ):
     """Cast ray ``ray_ids[r]`` of light ``l`` for every launch index ``(l, r)``.
 
@@ -74,15 +75,21 @@ def bresenham_deposit(
     to ``spill`` instead of ``records``: rays that end on different sides of those planes then
     share no other cell, so CPU threads can cast them at once (``warp_mas.orthants``). With no
     axis flagged (and ``spill`` the records themselves) it is the plain deposit.
+
+    ``ray_steps[l, ray_ids[r]]`` receives the number of cells the ray wrote (the work count,
+    without a pass over the blackboard).
     """
     l, r = wp.tid()
     p = light_cells[l]
     home = p
-    d, s, n, e = bresenham_start(p, ray_ends[ray_ids[r]])
+    ray = ray_ids[r]
+    d, s, n, e = bresenham_start(p, ray_ends[ray])
     t = wp.vec3(1.0, 1.0, 1.0)
+    written = int(0)
     for _step in range(n + 1):
         c = cell_index(p, shape)
         t = wp.cw_mul(t, transmission[c])
+        written += 1
         if ((split_axes[0] != 0 and p[0] == home[0]) or (split_axes[1] != 0 and p[1] == home[1])
                 or (split_axes[2] != 0 and p[2] == home[2])):
             wp.atomic_add(spill, l, c, to_record(t) * sign)
@@ -91,6 +98,7 @@ def bresenham_deposit(
         if t[0] == 0.0 and t[1] == 0.0 and t[2] == 0.0:
             break
         p, e = bresenham_step(p, e, d, s, n)
+    ray_steps[l, ray] = written
 
 
 @wp.kernel(enable_backward=False)

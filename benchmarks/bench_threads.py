@@ -1,0 +1,227 @@
+"""Benchmark: CPU threads (``warp_mas.threads``): one thread and N threads side by side.
+
+For each case the same call runs with ``threads=1`` and ``threads=N`` (N: ``--threads``, else
+``WARP_MAS_THREADS``, else every CPU this process may use), alternating, best of ``repeats``
+each, after a warm-up (compilation excluded). Rows:
+
+* ``impl: warp-cpu`` with ``threads``, ``seconds`` (and ``steps_per_s`` where steps are
+  counted);
+* ``impl: ratio``: ``speedup`` = seconds(1) / seconds(N) and ``efficiency`` = speedup / N;
+  the issue's goal is a speedup of at least 1.8 with 2 threads;
+* ``numpy`` and the whole ``propagate`` / NumPy ratio at 2D 512^2, on one thread (goal >= 10)
+  and on N threads;
+* ``astra``: ASTRA Toolbox's CPU ``line_fanflat`` projector (``pip install astra-toolbox``;
+  the rows are skipped when it is missing) on the rays of Bresenham mode: from the light to
+  every boundary cell centre (four flat fan-beam detectors, one on each edge), 2D 512^2 and
+  2048^2. ``visits`` is the number of weights in ASTRA's projection matrix (pixels the lines
+  cross: ASTRA follows each whole line across the grid, so past the light too),
+  ``visits_per_s`` over one forward projection; beside it our Bresenham ``steps_per_s`` on
+  one thread (the deposit alone, as the ASTRA projection holds no shading) and per core.
+
+Cases: 3D 128^3 exact and Bresenham (one light), 2D 1024^2 Bresenham, ``vjp`` at 2D 512^2
+exact, a 512^2 camera view of a 128^3 scene; ``--quick`` shrinks them.
+
+Usage::
+
+    python benchmarks/bench_threads.py [--quick] [--threads N]
+    python benchmarks/run.py --only threads
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+import warp as wp
+
+import warp_mas as wm
+from warp_mas.blackboard import Blackboard
+from warp_mas.device_scene import DeviceScene
+from warp_mas.numpy_baseline import bresenham_blackboard
+from warp_mas.propagate import cast
+from warp_mas.threads import default_threads
+
+from common import best_of, medium_3d, room_2d
+
+
+def side_by_side(fn, n_threads: int, repeats: int) -> dict:
+    """Best-of timings of ``fn(threads)`` for 1 and ``n_threads``, alternating runs (so that
+    load from other processes falls on both alike); returns ``{threads: (seconds, value)}``."""
+    counts = (1,) if n_threads == 1 else (1, n_threads)
+    for t in counts:
+        fn(t)  # warm-up: compile, load, fill the buffer pools
+    best = {t: (float("inf"), None) for t in counts}
+    for _ in range(repeats):
+        for t in counts:
+            start = time.perf_counter()
+            value = fn(t)
+            seconds = time.perf_counter() - start
+            if seconds < best[t][0]:
+                best[t] = (seconds, value)
+    return best
+
+
+def rows_of(case: str, timings: dict, steps=None, **extra) -> list[dict]:
+    rows = []
+    for t, (seconds, _value) in timings.items():
+        row = dict(case=case, impl="warp-cpu", threads=t, seconds=seconds, **extra)
+        if steps is not None:
+            row.update(steps=steps, steps_per_s=steps / seconds)
+        rows.append(row)
+    counts = sorted(timings)
+    if len(counts) == 2:
+        n = counts[1]
+        speedup = timings[1][0] / timings[n][0]
+        rows.append(dict(case=case, impl="ratio", of=f"threads={n}/threads=1", metric="speedup", value=speedup,
+                         efficiency=speedup / n, target=">= 1.8 with 2 threads"))
+    return rows
+
+
+def propagate_case(scene, method: str, n: int, repeats: int, case: str) -> list[dict]:
+    timings = side_by_side(lambda t: wm.propagate(scene, method, device="cpu", threads=t), n, repeats)
+    work = timings[1][1].stats["work"]
+    for t in timings:
+        np.testing.assert_array_equal(timings[t][1].shading, timings[1][1].shading)
+    return rows_of(case, timings, steps=work, method=method, grid=list(scene.shape), lights=len(scene.lights))
+
+
+def vjp_case(n_grid: int, n: int, repeats: int) -> list[dict]:
+    scene = room_2d(n_grid, 1, haze=True, light_offset=0.25)
+    cot = np.random.default_rng(0).normal(size=scene.shape + (3,)).astype(np.float32)
+    timings = side_by_side(lambda t: wm.vjp(scene, cot, "exact", device="cpu", threads=t), n, repeats)
+    for t in timings:
+        np.testing.assert_array_equal(timings[t][1]["absorption"], timings[1][1]["absorption"])
+    return rows_of(f"vjp_2d_{n_grid}_exact", timings, grid=list(scene.shape), lights=1)
+
+
+def view_case(n_grid: int, size: int, n: int, repeats: int) -> list[dict]:
+    from bench_render import make_scene
+
+    from warp_mas.render import Camera, ViewRenderer
+
+    scene = make_scene(n_grid)
+    result = wm.propagate(scene, "bresenham", device="cpu")
+    camera = Camera.from_scene(scene).replace(size=(size, size))
+    renderers = {}
+    image = wp.empty((size, size), dtype=wp.vec3, device="cpu")
+
+    def render(t):
+        if t not in renderers:
+            renderers[t] = ViewRenderer(scene, result, device="cpu", threads=t)
+        renderers[t].launch(camera, image)
+        return image.numpy().copy()
+
+    timings = side_by_side(render, n, repeats)
+    for t in timings:
+        np.testing.assert_array_equal(timings[t][1], timings[1][1])
+    return rows_of(f"view_{size}_of_{n_grid}^3", timings, grid=list(scene.shape), image=[size, size])
+
+
+def numpy_ratio_case(n: int, repeats: int) -> list[dict]:
+    """The whole ``propagate`` against the NumPy baseline at 2D 512^2 (one light)."""
+    scene = room_2d(512, 1)
+    numpy_s, _ = best_of(lambda: bresenham_blackboard(scene.absorption, scene.light_positions, np.float32), 3)
+    timings = side_by_side(lambda t: wm.propagate(scene, device="cpu", threads=t), n, repeats)
+    rows = [dict(case="2d_512_1light", impl="numpy", threads=1, seconds=numpy_s)]
+    rows += rows_of("2d_512_1light", timings, steps=timings[1][1].stats["work"], method="bresenham")
+    for t, (seconds, _) in timings.items():
+        rows.append(dict(case="2d_512_1light", impl="ratio", of=f"warp-cpu(threads={t})/numpy", metric="speedup",
+                         value=numpy_s / seconds, target=">= 10 on one thread" if t == 1 else "report"))
+    return rows
+
+
+def _astra_geometry(n: int, light_yx):
+    """ASTRA ``fanflat_vec`` vectors: the source at the light, one flat detector per grid edge
+    with a pixel at each boundary cell centre of that edge (``n`` pixels, spacing 1).
+
+    ASTRA's 2D volume is centred on the origin, ``x`` along columns and ``y`` along rows; a
+    row/column index ``i`` has its centre at ``i + 0.5 - n / 2`` (any mirror of this leaves the
+    rays' lengths, and so the work, as they are)."""
+    def centre(i):
+        return i + 0.5 - n / 2
+
+    sy, sx = centre(light_yx[0] - 0.5), centre(light_yx[1] - 0.5)
+    mid = centre((n - 1) / 2)
+    edges = [(centre(0), mid, 0.0, 1.0), (centre(n - 1), mid, 0.0, 1.0),  # rows 0 and n-1: along x
+             (mid, centre(0), 1.0, 0.0), (mid, centre(n - 1), 1.0, 0.0)]  # columns 0 and n-1: along y
+    return np.array([[sx, sy, dx, dy, ux, uy] for dy, dx, uy, ux in edges], dtype=np.float64)
+
+
+def astra_case(n_grid: int, repeats: int) -> list[dict]:
+    try:
+        import astra
+    except ImportError as exc:
+        return [dict(case=f"astra_2d_{n_grid}", impl="skipped", reason=f"astra-toolbox not importable: {exc}")]
+    scene = room_2d(n_grid, 1)
+    light = scene.lights[0].position
+    vol = astra.create_vol_geom(n_grid, n_grid)
+    proj = astra.create_proj_geom("fanflat_vec", n_grid, _astra_geometry(n_grid, light))
+    pid = astra.create_projector("line_fanflat", proj, vol)
+    matrix = astra.matrix.get(astra.projector.matrix(pid))
+    visits = int(matrix.nnz)
+    del matrix
+    image = np.ascontiguousarray(scene.absorption[..., 0])
+    sid, _ = astra.create_sino(image, pid)  # warm-up
+    astra.data2d.delete(sid)
+
+    def project():
+        sino_id, sino = astra.create_sino(image, pid)
+        astra.data2d.delete(sino_id)
+        return sino
+
+    cpu0 = time.process_time()
+    seconds, _ = best_of(project, repeats)
+    astra.projector.delete(pid)
+    rows = [dict(case=f"astra_2d_{n_grid}", impl="astra-line_fanflat", threads=1, rays=4 * n_grid, visits=visits,
+                 seconds=seconds, visits_per_s=visits / seconds,
+                 cpu_per_wall=(time.process_time() - cpu0) / max(1e-9, seconds * repeats))]
+    # ours: the Bresenham deposit alone (no shading), one thread, the same rays
+    dscene = DeviceScene(scene, "cpu", threads=1)
+    _ = dscene.transmission, dscene.all_rays
+
+    def deposit():
+        board = Blackboard(1, dscene.grid, dscene.device)
+        cast(dscene, board, "bresenham", 1)
+        return board
+
+    deposit()
+    ours_s, board = best_of(deposit, repeats)
+    steps = board.total_count()
+    rows.append(dict(case=f"astra_2d_{n_grid}", impl="warp-cpu-deposit", threads=1, rays=dscene.n_rays, steps=steps,
+                     seconds=ours_s, steps_per_s=steps / ours_s))
+    rows.append(dict(case=f"astra_2d_{n_grid}", impl="ratio", of="warp-cpu-deposit steps/s / astra visits/s",
+                     metric="per core", value=(steps / ours_s) / (visits / seconds), target=">= 1"))
+    return rows
+
+
+def run(quick: bool = False, device: str = "cpu", threads: int | None = None) -> list[dict]:
+    if not wp.get_device(device).is_cpu:
+        return [dict(case="threads", impl="skipped", reason=f"CPU threads only; device {device}")]
+    n = int(threads or default_threads())
+    repeats = 2 if quick else 3
+    n3, n2, nv, ni, size = (64, 512, 256, 64, 256) if quick else (128, 1024, 512, 128, 512)
+    rows = [dict(case="threads", impl="info", threads=n, cpus=default_threads(), quick=quick)]
+    rows += propagate_case(medium_3d(n3, 1), "exact", n, repeats, f"3d_{n3}_1light_exact")
+    rows += propagate_case(medium_3d(n3, 1), "bresenham", n, repeats, f"3d_{n3}_1light_bresenham")
+    rows += propagate_case(room_2d(n2, 1), "bresenham", n, repeats, f"2d_{n2}_1light_bresenham")
+    rows += vjp_case(nv, n, repeats)
+    rows += view_case(ni, size, n, repeats)
+    rows += numpy_ratio_case(n, 5)
+    for n_grid in ((512,) if quick else (512, 2048)):
+        rows += astra_case(n_grid, repeats)
+    return rows
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--threads", type=int, default=None, help="N (default: WARP_MAS_THREADS, else every CPU)")
+    args = parser.parse_args(argv)
+    for row in run(quick=args.quick, threads=args.threads):
+        print(json.dumps(row), flush=True)
+
+
+if __name__ == "__main__":
+    main()
