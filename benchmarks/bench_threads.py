@@ -7,7 +7,10 @@ each, after a warm-up (compilation excluded). Rows:
 * ``impl: warp-cpu`` with ``threads``, ``seconds`` (and ``steps_per_s`` where steps are
   counted);
 * ``impl: ratio``: ``speedup`` = seconds(1) / seconds(N) and ``efficiency`` = speedup / N;
-  the issue's goal is a speedup of at least 1.8 with 2 threads;
+  the issue's goal is a speedup of at least 1.8 with 2 threads. ``cpu_ratio`` is the
+  process's CPU seconds with N threads over those with one: what the split costs in work
+  (1.0 is free), which stays meaningful when other processes share the machine and the
+  wall-clock speedup does not;
 * ``numpy`` and the whole ``propagate`` / NumPy ratio at 2D 512^2, on one thread (goal >= 10)
   and on N threads;
 * ``astra``: ASTRA Toolbox's CPU ``line_fanflat`` projector (``pip install astra-toolbox``;
@@ -48,25 +51,28 @@ from common import best_of, medium_3d, room_2d
 
 def side_by_side(fn, n_threads: int, repeats: int) -> dict:
     """Best-of timings of ``fn(threads)`` for 1 and ``n_threads``, alternating runs (so that
-    load from other processes falls on both alike); returns ``{threads: (seconds, value)}``."""
+    load from other processes falls on both alike); returns ``{threads: (seconds, value,
+    cpu_seconds)}``: wall-clock seconds and the process's CPU seconds (all threads) of the
+    fastest run. On a loaded machine the CPU seconds still show what the threads cost: about
+    the same for N threads as for one means the split adds little work."""
     counts = (1,) if n_threads == 1 else (1, n_threads)
     for t in counts:
         fn(t)  # warm-up: compile, load, fill the buffer pools
-    best = {t: (float("inf"), None) for t in counts}
+    best = {t: (float("inf"), None, None) for t in counts}
     for _ in range(repeats):
         for t in counts:
-            start = time.perf_counter()
+            start, cpu = time.perf_counter(), time.process_time()
             value = fn(t)
-            seconds = time.perf_counter() - start
+            seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
             if seconds < best[t][0]:
-                best[t] = (seconds, value)
+                best[t] = (seconds, value, cpu)
     return best
 
 
 def rows_of(case: str, timings: dict, steps=None, **extra) -> list[dict]:
     rows = []
-    for t, (seconds, _value) in timings.items():
-        row = dict(case=case, impl="warp-cpu", threads=t, seconds=seconds, **extra)
+    for t, (seconds, _value, cpu) in timings.items():
+        row = dict(case=case, impl="warp-cpu", threads=t, seconds=seconds, cpu_seconds=cpu, **extra)
         if steps is not None:
             row.update(steps=steps, steps_per_s=steps / seconds)
         rows.append(row)
@@ -75,7 +81,8 @@ def rows_of(case: str, timings: dict, steps=None, **extra) -> list[dict]:
         n = counts[1]
         speedup = timings[1][0] / timings[n][0]
         rows.append(dict(case=case, impl="ratio", of=f"threads={n}/threads=1", metric="speedup", value=speedup,
-                         efficiency=speedup / n, target=">= 1.8 with 2 threads"))
+                         efficiency=speedup / n, cpu_ratio=timings[n][2] / timings[1][2],
+                         target=">= 1.8 with 2 threads"))
     return rows
 
 
@@ -122,13 +129,15 @@ def view_case(n_grid: int, size: int, n: int, repeats: int) -> list[dict]:
 def numpy_ratio_case(n: int, repeats: int) -> list[dict]:
     """The whole ``propagate`` against the NumPy baseline at 2D 512^2 (one light)."""
     scene = room_2d(512, 1)
-    numpy_s, _ = best_of(lambda: bresenham_blackboard(scene.absorption, scene.light_positions, np.float32), 3)
+    numpy_fn = lambda _t: bresenham_blackboard(scene.absorption, scene.light_positions, np.float32)  # noqa: E731
+    numpy_s, _, numpy_cpu = side_by_side(numpy_fn, 1, 3)[1]
     timings = side_by_side(lambda t: wm.propagate(scene, device="cpu", threads=t), n, repeats)
-    rows = [dict(case="2d_512_1light", impl="numpy", threads=1, seconds=numpy_s)]
+    rows = [dict(case="2d_512_1light", impl="numpy", threads=1, seconds=numpy_s, cpu_seconds=numpy_cpu)]
     rows += rows_of("2d_512_1light", timings, steps=timings[1][1].stats["work"], method="bresenham")
-    for t, (seconds, _) in timings.items():
+    for t, (seconds, _, cpu) in timings.items():
         rows.append(dict(case="2d_512_1light", impl="ratio", of=f"warp-cpu(threads={t})/numpy", metric="speedup",
-                         value=numpy_s / seconds, target=">= 10 on one thread" if t == 1 else "report"))
+                         value=numpy_s / seconds, cpu_ratio=numpy_cpu / cpu,
+                         target=">= 10 on one thread" if t == 1 else "report"))
     return rows
 
 
@@ -166,33 +175,32 @@ def astra_case(n_grid: int, repeats: int) -> list[dict]:
     sid, _ = astra.create_sino(image, pid)  # warm-up
     astra.data2d.delete(sid)
 
-    def project():
+    def project(_t):
         sino_id, sino = astra.create_sino(image, pid)
         astra.data2d.delete(sino_id)
         return sino
 
-    cpu0 = time.process_time()
-    seconds, _ = best_of(project, repeats)
+    seconds, _, cpu = side_by_side(project, 1, repeats)[1]
     astra.projector.delete(pid)
     rows = [dict(case=f"astra_2d_{n_grid}", impl="astra-line_fanflat", threads=1, rays=4 * n_grid, visits=visits,
-                 seconds=seconds, visits_per_s=visits / seconds,
-                 cpu_per_wall=(time.process_time() - cpu0) / max(1e-9, seconds * repeats))]
+                 seconds=seconds, cpu_seconds=cpu, visits_per_s=visits / seconds, visits_per_cpu_s=visits / cpu)]
     # ours: the Bresenham deposit alone (no shading), one thread, the same rays
     dscene = DeviceScene(scene, "cpu", threads=1)
     _ = dscene.transmission, dscene.all_rays
 
-    def deposit():
+    def deposit(_t):
         board = Blackboard(1, dscene.grid, dscene.device)
         cast(dscene, board, "bresenham", 1)
         return board
 
-    deposit()
-    ours_s, board = best_of(deposit, repeats)
+    ours_s, board, ours_cpu = side_by_side(deposit, 1, repeats)[1]
     steps = board.total_count()
     rows.append(dict(case=f"astra_2d_{n_grid}", impl="warp-cpu-deposit", threads=1, rays=dscene.n_rays, steps=steps,
-                     seconds=ours_s, steps_per_s=steps / ours_s))
+                     seconds=ours_s, cpu_seconds=ours_cpu, steps_per_s=steps / ours_s,
+                     steps_per_cpu_s=steps / ours_cpu))
     rows.append(dict(case=f"astra_2d_{n_grid}", impl="ratio", of="warp-cpu-deposit steps/s / astra visits/s",
-                     metric="per core", value=(steps / ours_s) / (visits / seconds), target=">= 1"))
+                     metric="per core", value=(steps / ours_s) / (visits / seconds),
+                     cpu_ratio=(steps / ours_cpu) / (visits / cpu), target=">= 1"))
     return rows
 
 

@@ -21,7 +21,7 @@ from warp_mas.device_scene import DeviceScene
 from warp_mas.incremental import Propagator
 from warp_mas.kernels import bresenham as kb
 from warp_mas.objects import Box, Disk, Sphere, rasterize
-from warp_mas.orthants import split_axes, tasks
+from warp_mas.orthants import _reduce_planes, spill_size, split_axes, tasks
 
 from devices import DEVICE
 
@@ -102,7 +102,7 @@ def test_orthant_groups_share_only_the_light_planes(make, lights):
     owner = np.full((ds.n_lights, ds.n_cells), -1)
     for k, (_w, l, ids) in enumerate(work):
         records = wp.zeros((1, ds.n_cells), dtype=kb.vec4l, device=DEVICE)
-        spill = wp.zeros((1, ds.n_cells), dtype=kb.vec4l, device=DEVICE)
+        spill = wp.zeros((1, spill_size(ds.shape3)), dtype=kb.vec4l, device=DEVICE)
         wp.launch(kb.bresenham_deposit, dim=(1, len(ids)),
                   inputs=[ds.transmission, ds.shape_vec, ds.light_cells[l:l + 1], ds.ray_ends,
                           wp.array(ids, dtype=wp.int32, device=DEVICE), wp.int64(1), wp.vec3i(*axes)],
@@ -111,11 +111,20 @@ def test_orthant_groups_share_only_the_light_planes(make, lights):
         cells = np.stack(np.unravel_index(np.arange(ds.n_cells), ds.shape3), axis=1)
         on_plane = np.any((cells == home) & np.array(axes, bool), axis=1)
         written = records.numpy()[0, :, 3] != 0
-        spilled = spill.numpy()[0, :, 3] != 0
         assert not (written & on_plane).any()
-        assert not (spilled & ~on_plane).any()
         assert (owner[l][written] == -1).all(), "two groups wrote the same record"
         owner[l][written] = k
+        # what was spilled, put back on the planes, completes the cast: with the rest it equals
+        # the same rays cast without any split
+        plain = wp.zeros((1, ds.n_cells), dtype=kb.vec4l, device=DEVICE)
+        wp.launch(kb.bresenham_deposit, dim=(1, len(ids)),
+                  inputs=[ds.transmission, ds.shape_vec, ds.light_cells[l:l + 1], ds.ray_ends,
+                          wp.array(ids, dtype=wp.int32, device=DEVICE), wp.int64(1), wp.vec3i(0, 0, 0)],
+                  outputs=[plain, plain, wp.zeros((1, ds.n_rays), dtype=wp.int32, device=DEVICE)], device=DEVICE)
+        merged = records.numpy().copy()
+        _reduce_planes(merged, [spill.numpy()], ds.light_cells_np[l:l + 1], ds.shape3, axes)
+        np.testing.assert_array_equal(merged, plain.numpy())
+        assert not spill.numpy().any()
 
 
 @pytest.mark.parametrize("method", ["bresenham", "exact"])

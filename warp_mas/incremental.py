@@ -314,6 +314,10 @@ class Propagator:
         Bresenham: replace each affected ray's contribution in one walk (kernel
         ``bresenham_update``, the default) rather than with two ``cast_bresenham`` passes
         (``sign=-1`` with the old, ``+1`` with the new transmission). The results are identical.
+    threads : int, optional
+        CPU threads the kernels are split over (``warp_mas.threads``); default
+        ``WARP_MAS_THREADS``, else every CPU this process may use. Every frame is bit-identical
+        for every thread count.
 
     Examples
     --------

@@ -6,9 +6,10 @@ cell ``E`` with ``E_i >= L_i`` only visits cells with ``p_i >= L_i``, and one wi
 only cells with ``p_i <= L_i``. Group a light's rays by the side of ``L`` their end lies on,
 along every axis the grid extends in (4 groups in 2D, 8 in 3D): two groups then share no cell
 except on the light's planes ``p_i == L_i``. The deposit kernel
-(``warp_mas.kernels.bresenham.bresenham_deposit``) writes the cells of those planes to a
-``spill`` copy of the records; each thread has its own, and only their planes are added into
-the blackboard afterwards (integers: exact, in any order). The rest goes straight into the
+(``warp_mas.kernels.bresenham.bresenham_deposit``) writes the cells of those planes to a small
+``spill`` array instead (the three planes of each light, ``spill_size``); each thread has its
+own, and they are added into the blackboard's planes afterwards (integers: exact, in any
+order). The rest goes straight into the
 blackboard, and no two threads ever write the same record: the blackboard is bit-identical
 to a one-thread cast.
 
@@ -57,21 +58,28 @@ def tasks(light_cells: np.ndarray, ray_ends: np.ndarray, ray_ids: np.ndarray, ax
     return out
 
 
+def spill_size(shape3) -> int:
+    """Entries of one light's spill row: the three light planes (``kernels.bresenham.spill_index``)."""
+    nz, ny, nx = (int(n) for n in shape3)
+    return ny * nx + nz * nx + nz * ny
+
+
 def _reduce_planes(records: np.ndarray, spills: list[np.ndarray], light_cells: np.ndarray, shape3, axes):
-    """Add the light planes of every spill into ``records`` (both ``(n_lights, n_cells, 4)``
-    int64) and zero them there; cells where planes cross are added once (the first plane
-    zeroes them)."""
-    grid = tuple(int(n) for n in shape3)
+    """Add every spill (``(n_lights, spill_size, 4)`` int64) into the light planes of
+    ``records`` (``(n_lights, n_cells, 4)``) and zero it (a cell on several planes is in the
+    first one's part only)."""
+    nz, ny, nx = grid = tuple(int(n) for n in shape3)
+    parts = [(0, (ny, nx)), (ny * nx, (nz, nx)), (ny * nx + nz * nx, (nz, ny))]
     for spill in spills:
         for l, home in enumerate(light_cells):
             target = records[l].reshape(grid + (4,))
-            source = spill[l].reshape(grid + (4,))
             for i in range(3):
                 if axes[i]:
-                    index = (slice(None),) * i + (int(home[i]),)
-                    t, s = target[index], source[index]
-                    np.add(t, s, out=t)
-                    s.fill(0)
+                    start, shape = parts[i]
+                    source = spill[l, start:start + shape[0] * shape[1]]
+                    t = target[(slice(None),) * i + (int(home[i]),)]
+                    np.add(t, source.reshape(shape + (4,)), out=t)
+                    source.fill(0)
 
 
 def cast_in_groups(transmission: wp.array, shape3, light_cells: wp.array, light_cells_np: np.ndarray,
@@ -87,7 +95,7 @@ def cast_in_groups(transmission: wp.array, shape3, light_cells: wp.array, light_
     host = records.numpy()
     if not host.flags.c_contiguous:
         raise ValueError("the records must be a contiguous array")
-    spills = [th.take_buffer(host.shape, host.dtype) for _ in range(workers)]
+    spills = [th.take_buffer((host.shape[0], spill_size(shape3), 4), host.dtype) for _ in range(workers)]
     spill_arrays = [wp.array(s, dtype=records.dtype, device=device, copy=False) for s in spills]
     wp.load_module(kb.bresenham_deposit.module, device=device)
     ids_arrays = [wp.array(ids, dtype=wp.int32, device=device) for _w, _l, ids in work]

@@ -52,6 +52,21 @@ def bresenham_step(p: wp.vec3i, e: wp.vec3i, d: wp.vec3i, s: wp.vec3i, n: int):
     return q, f
 
 
+@wp.func
+def spill_index(p: wp.vec3i, home: wp.vec3i, split_axes: wp.vec3i, shape: wp.vec3i) -> int:
+    """Where cell ``p`` goes in a spill row when it lies on a plane ``p_i == home_i`` of a
+    flagged axis, else -1. A spill row holds the three planes one after the other, each in the
+    raster order of its two other axes (``ny*nx``, then ``nz*nx``, then ``nz*ny`` entries); a
+    cell on several planes goes to the first (``warp_mas.orthants.spill_size``)."""
+    if split_axes[0] != 0 and p[0] == home[0]:
+        return p[1] * shape[2] + p[2]
+    if split_axes[1] != 0 and p[1] == home[1]:
+        return shape[1] * shape[2] + p[0] * shape[2] + p[2]
+    if split_axes[2] != 0 and p[2] == home[2]:
+        return shape[1] * shape[2] + shape[0] * shape[2] + p[0] * shape[1] + p[1]
+    return -1
+
+
 @wp.kernel(enable_backward=False)
 def bresenham_deposit(
     transmission: wp.array(dtype=wp.vec3),
@@ -72,9 +87,10 @@ def bresenham_deposit(
     ends at its boundary cell, or as soon as every channel is exactly zero.
 
     A cell that lies on the light cell's plane across an axis flagged in ``split_axes`` writes
-    to ``spill`` instead of ``records``: rays that end on different sides of those planes then
-    share no other cell, so CPU threads can cast them at once (``warp_mas.orthants``). With no
-    axis flagged (and ``spill`` the records themselves) it is the plain deposit.
+    to ``spill`` (at ``spill_index``) instead of ``records``: rays that end on different sides
+    of those planes then share no other cell, so CPU threads can cast them at once
+    (``warp_mas.orthants``). With no axis flagged it is the plain deposit (``spill`` is never
+    written).
 
     ``ray_steps[l, ray_ids[r]]`` receives the number of cells the ray wrote (the work count,
     without a pass over the blackboard).
@@ -90,9 +106,9 @@ def bresenham_deposit(
         c = cell_index(p, shape)
         t = wp.cw_mul(t, transmission[c])
         written += 1
-        if ((split_axes[0] != 0 and p[0] == home[0]) or (split_axes[1] != 0 and p[1] == home[1])
-                or (split_axes[2] != 0 and p[2] == home[2])):
-            wp.atomic_add(spill, l, c, to_record(t) * sign)
+        k = spill_index(p, home, split_axes, shape)
+        if k >= 0:
+            wp.atomic_add(spill, l, k, to_record(t) * sign)
         else:
             wp.atomic_add(records, l, c, to_record(t) * sign)
         if t[0] == 0.0 and t[1] == 0.0 and t[2] == 0.0:
