@@ -18,6 +18,7 @@ from warp_mas import host_buffers
 from warp_mas import threads as th
 from warp_mas.cli import main as cli_main
 from warp_mas.device_scene import DeviceScene
+from warp_mas import incremental
 from warp_mas.incremental import Propagator
 from warp_mas.kernels import bresenham as kb
 from warp_mas.objects import Box, Disk, Sphere, rasterize
@@ -130,7 +131,8 @@ def test_orthant_groups_share_only_the_light_planes(make, lights):
 @pytest.mark.parametrize("method", ["bresenham", "exact"])
 @pytest.mark.parametrize("make, lights", [pytest.param(scene_2d, LIGHTS_2D["two"], id="2d"),
                                           pytest.param(scene_3d, LIGHTS_3D["two"][:1], id="3d")])
-def test_incremental_frames_are_bit_identical_for_every_thread_count(make, lights, method):
+def test_incremental_frames_are_bit_identical_for_every_thread_count(make, lights, method, monkeypatch):
+    monkeypatch.setattr(incremental, "SPLIT_WORK_PER_CELL", 0)  # small frames' updates are split too
     scene = make(lights)
     moves = [(1, (0.0, 2.0)), (0, (1.0, -1.5)), (1, (-2.0, 3.0))] if scene.ndim == 2 else \
         [(1, (0.0, 1.5, -1.0)), (2, (1.0, -2.0, 0.0)), (1, (-1.0, 0.0, 2.5))]

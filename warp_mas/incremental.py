@@ -105,6 +105,10 @@ MAX_BOXES = 8
 #: separate them (each box is dilated by one cell, so narrower gaps save nothing).
 MIN_GAP = 3
 
+#: CPU threads share a fused Bresenham update only when its rays walk at least this many cells
+#: per cell of the grid: each extra thread's copy of the light's records costs a pass over them.
+SPLIT_WORK_PER_CELL = 4
+
 #: Bresenham frames that select more than this fraction of all (light, ray) pairs are computed in
 #: full: removing and re-adding a ray costs twice its cast.
 MAX_RAY_FRACTION = 0.5
@@ -701,6 +705,13 @@ class Propagator:
             return transmission_of(absorption_rows)
         return extinction_of(absorption_rows)
 
+    def _ray_work(self, l: int, rays: wp.array) -> int:
+        """Upper bound of the cells the rays ``rays`` of light ``l`` walk (their full lengths)."""
+        if not self.device.is_cpu:
+            return 0
+        ends = self._dscene.ray_ends_np[rays.numpy()]
+        return int((np.abs(ends - self._dscene.light_cells_np[l]).max(axis=1) + 1).sum())
+
     def _sum_counts(self) -> int:
         """Total of the blackboard's ray counts (every deposit adds or removes one)."""
         bb = self._blackboard
@@ -822,11 +833,14 @@ class Propagator:
             steps = wp.zeros(3, dtype=wp.int64, device=self.device)
             for l, rays in enumerate(selection):
                 if rays.shape[0]:
-                    # CPU threads take slices of the rays, each adding into its own copy of the
-                    # records and counters (integers: summed exactly afterwards)
+                    # CPU threads take slices of the rays, each adding into its own copy of this
+                    # light's records (integers: summed exactly afterwards); only when the rays'
+                    # work is large beside that copy, which costs a pass over the light's cells
+                    threads = ds.threads if self._ray_work(l, rays) >= SPLIT_WORK_PER_CELL * ds.n_cells else 1
                     parallel_launch(ka.bresenham_update, dim=(rays.shape[0],),
-                                    inputs=[old_field, new_field, ds.shape_vec, l, ds.light_cells, ds.ray_ends, rays],
-                                    outputs=[bb.records, steps], device=self.device, threads=ds.threads,
+                                    inputs=[old_field, new_field, ds.shape_vec, 0, ds.light_cells[l:l + 1],
+                                            ds.ray_ends, rays],
+                                    outputs=[bb.records[l:l + 1], steps], device=self.device, threads=threads,
                                     sliced={"ray_ids": 0}, partial=("records", "steps"))
             n_old, n_new, walked = (int(v) for v in steps.numpy())
             work = n_old + n_new
