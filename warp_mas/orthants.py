@@ -20,8 +20,6 @@ light: one in the middle of a 3D room gives 8 groups of similar work, one in a c
 
 from __future__ import annotations
 
-import threading
-
 import numpy as np
 import warp as wp
 
@@ -99,23 +97,15 @@ def cast_in_groups(transmission: wp.array, shape3, light_cells: wp.array, light_
     spill_arrays = [wp.array(s, dtype=records.dtype, device=device, copy=False) for s in spills]
     wp.load_module(kb.bresenham_deposit.module, device=device)
     ids_arrays = [wp.array(ids, dtype=wp.int32, device=device) for _w, _l, ids in work]
-    lock, cursor = threading.Lock(), [0]
+    def run(worker, k):
+        _w, l, ids = work[k]
+        wp.launch(kb.bresenham_deposit, dim=(1, len(ids)),
+                  inputs=[transmission, shape_vec, light_cells[l:l + 1], ray_ends, ids_arrays[k], wp.int64(sign),
+                          wp.vec3i(*axes)],
+                  outputs=[records[l:l + 1], spill_arrays[worker][l:l + 1], ray_steps[l:l + 1]], device=device,
+                  record_tape=False)
 
-    def run(worker):
-        while True:
-            with lock:
-                k = cursor[0]
-                cursor[0] += 1
-            if k >= len(work):
-                return
-            _w, l, ids = work[k]
-            wp.launch(kb.bresenham_deposit, dim=(1, len(ids)),
-                      inputs=[transmission, shape_vec, light_cells[l:l + 1], ray_ends, ids_arrays[k], wp.int64(sign),
-                              wp.vec3i(*axes)],
-                      outputs=[records[l:l + 1], spill_arrays[worker][l:l + 1], ray_steps[l:l + 1]], device=device,
-                      record_tape=False)
-
-    th.run_workers(run, workers)
+    th.run_pieces(len(work), run, workers)
     _reduce_planes(host, spills, light_cells_np, shape3, axes)
     del spill_arrays
     for s in spills:

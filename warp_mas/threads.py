@@ -155,6 +155,24 @@ def run_workers(work, threads: int):
         raise error
 
 
+def run_pieces(count: int, piece, workers: int):
+    """Call ``piece(worker, k)`` for ``k`` in ``range(count)``, each ``k`` once, on ``workers``
+    threads that take the next ``k`` whenever they finish one (``worker`` is the thread's
+    number, 0 the caller's: a thread may keep per-thread buffers by it)."""
+    lock, cursor = threading.Lock(), [0]
+
+    def work(worker):
+        while True:
+            with lock:
+                k = cursor[0]
+                cursor[0] += 1
+            if k >= count:
+                return
+            piece(worker, k)
+
+    run_workers(work, max(1, min(workers, count)))
+
+
 def bounds(n: int, pieces: int) -> list[tuple[int, int]]:
     """``pieces`` (at most ``n``) contiguous ranges covering ``[0, n)``, sizes within one."""
     pieces = max(1, min(int(pieces), int(n)))
@@ -233,27 +251,19 @@ def _reduce_into(outs: list, parts: list[list], threads: int):
     # slices of about 256 KiB per array keep the parts in cache between the add and the zeroing
     step = max(1, (1 << 18) // max(1, max(t.itemsize for t, _ in views)))
     slices = [(lo, min(lo + step, total)) for lo in range(0, total, step)]
-    lock = threading.Lock()
-    cursor = [0]
 
-    def work(_worker):
-        while True:
-            with lock:
-                k = cursor[0]
-                cursor[0] += 1
-            if k >= len(slices):
-                return
-            lo, hi = slices[k]
-            for target, part_list in views:
-                if lo >= len(target):
-                    continue
-                t = target[lo:hi]
-                for p in part_list:
-                    q = p[lo:hi]
-                    np.add(t, q, out=t)
-                    q.fill(0)
+    def add(_worker, k):
+        lo, hi = slices[k]
+        for target, part_list in views:
+            if lo >= len(target):
+                continue
+            t = target[lo:hi]
+            for p in part_list:
+                q = p[lo:hi]
+                np.add(t, q, out=t)
+                q.fill(0)
 
-    run_workers(work, min(threads, len(slices)))
+    run_pieces(len(slices), add, threads)
 
 
 def parallel_launch(kernel, dim, inputs, outputs=(), *, device, threads=None, split_axis: int = 0,
@@ -329,36 +339,20 @@ def parallel_launch(kernel, dim, inputs, outputs=(), *, device, threads=None, sp
     if float_partial:
         ranges = bounds(extent, pieces)
         buffers = {k: {i: scratch(i) for i in partial_idx} for k in range(1, len(ranges))}
-        lock, cursor = threading.Lock(), [0]
 
-        def work(_worker):
-            while True:
-                with lock:
-                    k = cursor[0]
-                    cursor[0] += 1
-                if k >= len(ranges):
-                    return
-                lo, hi = ranges[k]
-                launch(lo, hi, {i: buffers[k][i][1] for i in partial_idx} if k else None)
+        def piece(_worker, k):  # piece k into its own buffers (piece 0 into the outputs)
+            launch(*ranges[k], {i: buffers[k][i][1] for i in partial_idx} if k else None)
 
         workers = min(threads, len(ranges))
     else:
         workers = min(threads, extent)
         ranges = bounds(extent, workers * PIECES_PER_THREAD if not partial_idx or workers > 1 else 1)
         buffers = {w: {i: scratch(i) for i in partial_idx} for w in range(1, workers)} if partial_idx else {}
-        lock, cursor = threading.Lock(), [0]
 
-        def work(worker):
-            while True:
-                with lock:
-                    k = cursor[0]
-                    cursor[0] += 1
-                if k >= len(ranges):
-                    return
-                lo, hi = ranges[k]
-                launch(lo, hi, {i: buffers[worker][i][1] for i in partial_idx} if worker and partial_idx else None)
+        def piece(worker, k):  # into the thread's own buffers (the caller's: into the outputs)
+            launch(*ranges[k], {i: buffers[worker][i][1] for i in partial_idx} if worker and partial_idx else None)
 
-    run_workers(work, workers)
+    run_pieces(len(ranges), piece, workers)
     if partial_idx and buffers:
         order = sorted(buffers)
         _reduce_into([args[i] for i in partial_idx], [[buffers[k][i][0] for k in order] for i in partial_idx],
