@@ -10,7 +10,10 @@ each, after a warm-up (compilation excluded). Rows:
   the issue's goal is a speedup of at least 1.8 with 2 threads. ``cpu_ratio`` is the
   process's CPU seconds with N threads over those with one: what the split costs in work
   (1.0 is free), which stays meaningful when other processes share the machine and the
-  wall-clock speedup does not;
+  wall-clock speedup does not. ``predicted`` is the speedup N idle cores would give from the
+  CPU seconds measured: the one-thread CPU time over the CPU time outside the split launches
+  plus each split launch's CPU time over N (``ThreadClock``): it counts the serial parts and
+  the cost of splitting, not unequal pieces or memory-bandwidth limits;
 * ``numpy`` and the whole ``propagate`` / NumPy ratio at 2D 512^2, on one thread (goal >= 10)
   and on N threads;
 * ``astra``: ASTRA Toolbox's CPU ``line_fanflat`` projector (``pip install astra-toolbox``;
@@ -44,9 +47,50 @@ from warp_mas.blackboard import Blackboard
 from warp_mas.device_scene import DeviceScene
 from warp_mas.numpy_baseline import bresenham_blackboard
 from warp_mas.propagate import cast
+from warp_mas import threads as th
 from warp_mas.threads import default_threads
 
 from common import best_of, medium_3d, room_2d
+
+
+class ThreadClock:
+    """Records, for every split launch (``warp_mas.threads.run_workers``), each worker
+    thread's CPU seconds, for the ``predicted`` speedup: what N idle cores would take is about
+    the CPU time outside the split launches plus each launch's share per worker (CPU seconds
+    grow alike for both runs when other processes share the caches). It leaves out the
+    imbalance of unequal pieces (the orthant groups of a light near a wall) and memory
+    bandwidth."""
+
+    def __init__(self):
+        self.launches = []
+        self._original = th.run_workers
+
+    def __enter__(self):
+        def timed_run(work, threads):
+            times = [0.0] * max(1, threads)
+
+            def timed(worker):
+                start = time.thread_time()
+                try:
+                    work(worker)
+                finally:
+                    times[worker] = time.thread_time() - start
+
+            self._original(timed, threads)
+            self.launches.append(times)
+
+        th.run_workers = timed_run
+        return self
+
+    def __exit__(self, *exc):
+        th.run_workers = self._original
+
+    def critical_path(self, cpu_total: float) -> float:
+        """CPU seconds outside the split launches plus each launch's CPU seconds shared evenly
+        by its workers (the pieces are handed out as threads free up; on a loaded machine the
+        longest worker says more about the scheduler than about the split)."""
+        inside = sum(sum(t) for t in self.launches)
+        return max(0.0, cpu_total - inside) + sum(sum(t) / len(t) for t in self.launches)
 
 
 def side_by_side(fn, n_threads: int, repeats: int) -> dict:
@@ -58,20 +102,21 @@ def side_by_side(fn, n_threads: int, repeats: int) -> dict:
     counts = (1,) if n_threads == 1 else (1, n_threads)
     for t in counts:
         fn(t)  # warm-up: compile, load, fill the buffer pools
-    best = {t: (float("inf"), None, None) for t in counts}
+    best = {t: (float("inf"), None, None, None) for t in counts}
     for _ in range(repeats):
         for t in counts:
-            start, cpu = time.perf_counter(), time.process_time()
-            value = fn(t)
-            seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
+            with ThreadClock() as clock:
+                start, cpu = time.perf_counter(), time.process_time()
+                value = fn(t)
+                seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
             if seconds < best[t][0]:
-                best[t] = (seconds, value, cpu)
+                best[t] = (seconds, value, cpu, clock.critical_path(cpu))
     return best
 
 
 def rows_of(case: str, timings: dict, steps=None, **extra) -> list[dict]:
     rows = []
-    for t, (seconds, _value, cpu) in timings.items():
+    for t, (seconds, _value, cpu, _path) in timings.items():
         row = dict(case=case, impl="warp-cpu", threads=t, seconds=seconds, cpu_seconds=cpu, **extra)
         if steps is not None:
             row.update(steps=steps, steps_per_s=steps / seconds)
@@ -82,7 +127,7 @@ def rows_of(case: str, timings: dict, steps=None, **extra) -> list[dict]:
         speedup = timings[1][0] / timings[n][0]
         rows.append(dict(case=case, impl="ratio", of=f"threads={n}/threads=1", metric="speedup", value=speedup,
                          efficiency=speedup / n, cpu_ratio=timings[n][2] / timings[1][2],
-                         target=">= 1.8 with 2 threads"))
+                         predicted=timings[1][2] / timings[n][3], target=">= 1.8 with 2 threads"))
     return rows
 
 
@@ -130,11 +175,11 @@ def numpy_ratio_case(n: int, repeats: int) -> list[dict]:
     """The whole ``propagate`` against the NumPy baseline at 2D 512^2 (one light)."""
     scene = room_2d(512, 1)
     numpy_fn = lambda _t: bresenham_blackboard(scene.absorption, scene.light_positions, np.float32)  # noqa: E731
-    numpy_s, _, numpy_cpu = side_by_side(numpy_fn, 1, 3)[1]
+    numpy_s, _, numpy_cpu, _ = side_by_side(numpy_fn, 1, 3)[1]
     timings = side_by_side(lambda t: wm.propagate(scene, device="cpu", threads=t), n, repeats)
     rows = [dict(case="2d_512_1light", impl="numpy", threads=1, seconds=numpy_s, cpu_seconds=numpy_cpu)]
     rows += rows_of("2d_512_1light", timings, steps=timings[1][1].stats["work"], method="bresenham")
-    for t, (seconds, _, cpu) in timings.items():
+    for t, (seconds, _, cpu, _path) in timings.items():
         rows.append(dict(case="2d_512_1light", impl="ratio", of=f"warp-cpu(threads={t})/numpy", metric="speedup",
                          value=numpy_s / seconds, cpu_ratio=numpy_cpu / cpu,
                          target=">= 10 on one thread" if t == 1 else "report"))
@@ -180,7 +225,7 @@ def astra_case(n_grid: int, repeats: int) -> list[dict]:
         astra.data2d.delete(sino_id)
         return sino
 
-    seconds, _, cpu = side_by_side(project, 1, repeats)[1]
+    seconds, _, cpu, _ = side_by_side(project, 1, repeats)[1]
     astra.projector.delete(pid)
     rows = [dict(case=f"astra_2d_{n_grid}", impl="astra-line_fanflat", threads=1, rays=4 * n_grid, visits=visits,
                  seconds=seconds, cpu_seconds=cpu, visits_per_s=visits / seconds, visits_per_cpu_s=visits / cpu)]
@@ -193,7 +238,7 @@ def astra_case(n_grid: int, repeats: int) -> list[dict]:
         cast(dscene, board, "bresenham", 1)
         return board
 
-    ours_s, board, ours_cpu = side_by_side(deposit, 1, repeats)[1]
+    ours_s, board, ours_cpu, _ = side_by_side(deposit, 1, repeats)[1]
     steps = board.total_count()
     rows.append(dict(case=f"astra_2d_{n_grid}", impl="warp-cpu-deposit", threads=1, rays=dscene.n_rays, steps=steps,
                      seconds=ours_s, cpu_seconds=ours_cpu, steps_per_s=steps / ours_s,
