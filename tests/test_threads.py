@@ -22,7 +22,7 @@ from warp_mas import incremental
 from warp_mas.incremental import Propagator
 from warp_mas.kernels import bresenham as kb
 from warp_mas.objects import Box, Disk, Sphere, rasterize
-from warp_mas.orthants import _reduce_planes, spill_size, split_axes, tasks
+from warp_mas.orthants import _reduce_planes, spill_size, split_axes, tasks, tasks_of_all_rays
 
 from devices import DEVICE
 
@@ -100,6 +100,9 @@ def test_orthant_groups_share_only_the_light_planes(make, lights):
     axes = split_axes(ds.shape3)
     work = tasks(ds.light_cells_np, ds.ray_ends_np, np.arange(ds.n_rays, dtype=np.int32), axes)
     assert sum(len(ids) for _w, _l, ids in work) == ds.n_lights * ds.n_rays
+    cached = tasks_of_all_rays(scene.shape, ds.light_cells_np)  # what a full cast uses
+    assert [(w, l) for w, l, _ in cached] == [(w, l) for w, l, _ in work]
+    assert all(np.array_equal(a[2], b[2]) for a, b in zip(cached, work))
     owner = np.full((ds.n_lights, ds.n_cells), -1)
     for k, (_w, l, ids) in enumerate(work):
         records = wp.zeros((1, ds.n_cells), dtype=kb.vec4l, device=DEVICE)

@@ -17,7 +17,7 @@ from .kernels.exact import brick_count, mark_bricks
 from .kernels.shading import FALLOFF_CODES
 from .rays import boundary_cells, light_cells, volume_positions, volume_shape
 from .scene import Scene
-from .threads import resolve_threads
+from .threads import by_rows, resolve_threads
 
 
 def transmission_of(absorption: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
@@ -31,11 +31,14 @@ def transmission_of(absorption: np.ndarray, out: np.ndarray | None = None) -> np
 OPAQUE_EXTINCTION = 1.0e30
 
 
-def extinction_of(absorption: np.ndarray) -> np.ndarray:
-    """``sigma = -ln(1 - a)`` per cell length, float32; ``OPAQUE_EXTINCTION`` for opaque cells.
-    The logarithm (in float64) is taken only where ``a > 0``: empty cells are 0 either way."""
+def extinction_of(absorption: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """``sigma = -ln(1 - a)`` per cell length, float32 (into ``out`` or a new array);
+    ``OPAQUE_EXTINCTION`` for opaque cells. The logarithm (in float64) is taken only where
+    ``a > 0``: empty cells are 0 either way."""
     absorption = np.asarray(absorption)
-    sigma = np.zeros(absorption.shape, np.float32)
+    sigma = np.zeros(absorption.shape, np.float32) if out is None else out
+    if out is not None:
+        sigma.fill(0)
     where = absorption > 0
     with np.errstate(divide="ignore"):
         values = -np.log1p(-absorption[where].astype(np.float64))
@@ -130,22 +133,29 @@ class DeviceScene:
         self._box = None
         self._bricks = None
 
+    def _field(self, of) -> wp.array:
+        """``of(absorption rows, out rows)`` of the whole grid on the device. On the CPU it is
+        written by slices of rows on the scene's threads, into a host array an earlier call
+        left free (``host_buffers``: no page faults)."""
+        flat = self.absorption_np.reshape(self.n_cells, 3)
+        if not self.device.is_cpu:
+            return upload_vec3(of(flat), self.device)
+        out = host_buffers.take(flat.shape, np.float32, zero=False)
+        by_rows(lambda lo, hi: of(flat[lo:hi], out[lo:hi]), self.n_cells, self.threads)
+        return upload_vec3(out, self.device)
+
     @property
     def transmission(self) -> wp.array:
         """``1 - a`` per cell, ``(n_cells,)`` vec3: what one Bresenham step multiplies by."""
         if self._transmission is None:
-            flat = self.absorption_np.reshape(self.n_cells, 3)
-            # on the CPU into a host array an earlier call left free (no page faults)
-            out = host_buffers.take(flat.shape, np.float32, zero=False) if self.device.is_cpu else None
-            self._transmission = upload_vec3(transmission_of(flat, out), self.device)
+            self._transmission = self._field(transmission_of)
         return self._transmission
 
     @property
     def extinction(self) -> wp.array:
         """``-ln(1 - a)`` per cell length, ``(n_cells,)`` vec3: what the exact march integrates."""
         if self._extinction is None:
-            flat = self.absorption_np.reshape(self.n_cells, 3)
-            self._extinction = upload_vec3(extinction_of(flat), self.device)
+            self._extinction = self._field(extinction_of)
         return self._extinction
 
     @property

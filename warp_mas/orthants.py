@@ -20,11 +20,14 @@ light: one in the middle of a 3D room gives 8 groups of similar work, one in a c
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import warp as wp
 
 from . import threads as th
 from .kernels import bresenham as kb
+from .rays import boundary_cells, volume_shape
 
 #: No axis flagged: the plain deposit (spill = the records themselves).
 NO_SPLIT = (0, 0, 0)
@@ -62,6 +65,20 @@ def spill_size(shape3) -> int:
     return ny * nx + nz * nx + nz * ny
 
 
+@functools.lru_cache(maxsize=8)
+def _tasks_of_all_rays(grid: tuple, light_cells_bytes: bytes, n_lights: int) -> list[tuple]:
+    light_cells = np.frombuffer(light_cells_bytes, np.int32).reshape(n_lights, 3)
+    ends = boundary_cells(grid)
+    return tasks(light_cells, ends, np.arange(len(ends), dtype=np.int32), split_axes(volume_shape(grid)))
+
+
+def tasks_of_all_rays(grid, light_cells: np.ndarray) -> list[tuple]:
+    """:func:`tasks` for every ray of a grid (``(ny, nx)`` or ``(nz, ny, nx)``), kept for the
+    last few grids and light sets (the grouping depends on nothing else)."""
+    cells = np.ascontiguousarray(light_cells, np.int32)
+    return _tasks_of_all_rays(tuple(int(n) for n in grid), cells.tobytes(), len(cells))
+
+
 def _reduce_planes(records: np.ndarray, spills: list[np.ndarray], light_cells: np.ndarray, shape3, axes):
     """Add every spill (``(n_lights, spill_size, 4)`` int64) into the light planes of
     ``records`` (``(n_lights, n_cells, 4)``) and zero it (a cell on several planes is in the
@@ -82,13 +99,18 @@ def _reduce_planes(records: np.ndarray, spills: list[np.ndarray], light_cells: n
 
 def cast_in_groups(transmission: wp.array, shape3, light_cells: wp.array, light_cells_np: np.ndarray,
                    ray_ends: wp.array, ray_ends_np: np.ndarray, ray_ids: wp.array, sign: int,
-                   records: wp.array, ray_steps: wp.array, threads: int):
+                   records: wp.array, ray_steps: wp.array, threads: int, grid=None):
     """Cast the rays ``ray_ids`` of every light (as ``bresenham_deposit`` over ``(n_lights,
-    n_ids)``) on CPU threads, one (light, group) task at a time per thread."""
+    n_ids)``) on CPU threads, one (light, group) task at a time per thread. ``grid`` (the
+    scene's shape) says that the ids are every ray of that grid in order: their grouping is
+    then cached."""
     device = records.device
     axes = split_axes(shape3)
     shape_vec = wp.vec3i(*shape3)
-    work = tasks(light_cells_np, ray_ends_np, ray_ids.numpy(), axes)
+    if grid is not None:
+        work = tasks_of_all_rays(grid, light_cells_np)
+    else:
+        work = tasks(light_cells_np, ray_ends_np, ray_ids.numpy(), axes)
     workers = min(threads, len(work))
     host = records.numpy()
     if not host.flags.c_contiguous:

@@ -62,7 +62,8 @@ def cast_bresenham(dscene: DeviceScene, blackboard: Blackboard, ray_ids: wp.arra
     threads = dscene.threads if dscene.device.is_cpu else 1
     if threads > 1 and not enough_lights(dscene.n_lights, threads):
         cast_in_groups(transmission, dscene.shape3, dscene.light_cells, dscene.light_cells_np, dscene.ray_ends,
-                       dscene.ray_ends_np, ray_ids, sign, blackboard.records, dscene.ray_steps, threads)
+                       dscene.ray_ends_np, ray_ids, sign, blackboard.records, dscene.ray_steps, threads,
+                       grid=dscene.grid if ray_ids is getattr(dscene, "_all_rays", None) else None)
         return
     parallel_launch(
         kb.bresenham_deposit,

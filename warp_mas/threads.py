@@ -173,6 +173,18 @@ def run_pieces(count: int, piece, workers: int):
     run_workers(work, max(1, min(workers, count)))
 
 
+#: Rows per piece of :func:`by_rows` (elementwise NumPy work: large enough that the GIL, which
+#: NumPy releases inside a ufunc, is held for a small part of it).
+ROWS_PER_PIECE = 1 << 16
+
+
+def by_rows(fn, n_rows: int, threads: int):
+    """Call ``fn(lo, hi)`` over ``[0, n_rows)`` in slices on ``threads`` threads: for elementwise
+    NumPy work into an output's own rows (the same result for any split)."""
+    ranges = bounds(n_rows, max(1, -(-n_rows // ROWS_PER_PIECE)))
+    run_pieces(len(ranges), lambda _worker, k: fn(*ranges[k]), threads)
+
+
 def bounds(n: int, pieces: int) -> list[tuple[int, int]]:
     """``pieces`` (at most ``n``) contiguous ranges covering ``[0, n)``, sizes within one."""
     pieces = max(1, min(int(pieces), int(n)))
