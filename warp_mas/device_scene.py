@@ -17,7 +17,7 @@ from .kernels.exact import brick_count, mark_bricks
 from .kernels.shading import FALLOFF_CODES
 from .rays import boundary_cells, light_cells, volume_positions, volume_shape
 from .scene import Scene
-from .threads import by_rows, resolve_threads
+from .threads import bounds, by_rows, resolve_threads, run_pieces
 
 
 def transmission_of(absorption: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
@@ -46,21 +46,26 @@ def extinction_of(absorption: np.ndarray, out: np.ndarray | None = None) -> np.n
     return sigma
 
 
-def absorbing_box(absorption: np.ndarray) -> tuple[tuple[int, int, int], tuple[int, int, int]]:
+def absorbing_box(absorption: np.ndarray, threads: int = 1) -> tuple[tuple[int, int, int], tuple[int, int, int]]:
     """Lower and upper (exclusive) cell corner of the cells that absorb anything, as 3D
-    ``(z, y, x)``; an empty box ``(0,0,0), (0,0,0)`` for an empty grid."""
-    occupied = np.any(absorption > 0, axis=-1)
-    if absorption.ndim == 3:
-        occupied = occupied[None]
-    if not occupied.any():
+    ``(z, y, x)``; an empty box ``(0,0,0), (0,0,0)`` for an empty grid. Slabs of the first axis
+    are scanned on ``threads`` threads (NumPy releases the GIL); the box is the same."""
+    grid = absorption if absorption.ndim == 4 else absorption[None]
+    n0 = grid.shape[0]
+    slabs = bounds(n0, min(n0, 4 * max(1, int(threads))))
+    seen = [None] * len(slabs)
+
+    def scan(_worker, k):
+        occupied = np.any(grid[slabs[k][0]:slabs[k][1]] > 0, axis=-1)
+        seen[k] = (occupied.any(axis=(1, 2)), occupied.any(axis=(0, 2)), occupied.any(axis=(0, 1)))
+
+    run_pieces(len(slabs), scan, threads)
+    along = [np.concatenate([s[0] for s in seen]), np.logical_or.reduce([s[1] for s in seen]),
+             np.logical_or.reduce([s[2] for s in seen])]
+    if not along[0].any():
         return (0, 0, 0), (0, 0, 0)
-    lo, hi = [], []
-    for axis in range(3):
-        other = tuple(a for a in range(3) if a != axis)
-        where = np.flatnonzero(occupied.any(axis=other))
-        lo.append(int(where[0]))
-        hi.append(int(where[-1]) + 1)
-    return tuple(lo), tuple(hi)
+    where = [np.flatnonzero(a) for a in along]
+    return tuple(int(w[0]) for w in where), tuple(int(w[-1]) + 1 for w in where)
 
 
 def upload_vec3(values: np.ndarray, device) -> wp.array:
@@ -170,14 +175,14 @@ class DeviceScene:
     def box_lo(self) -> wp.vec3i:
         """Lower cell corner of the absorbing cells' bounding box (3D, ``(z, y, x)``)."""
         if self._box is None:
-            self._box = absorbing_box(self.absorption_np)
+            self._box = absorbing_box(self.absorption_np, self.threads)
         return wp.vec3i(*self._box[0])
 
     @property
     def box_hi(self) -> wp.vec3i:
         """Upper (exclusive) cell corner of the absorbing cells' bounding box."""
         if self._box is None:
-            self._box = absorbing_box(self.absorption_np)
+            self._box = absorbing_box(self.absorption_np, self.threads)
         return wp.vec3i(*self._box[1])
 
     @property
