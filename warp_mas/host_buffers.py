@@ -18,7 +18,7 @@ import threading
 import numpy as np
 
 #: Bytes of arrays remembered at most (arrays in use by a Result count too).
-KEEP_BYTES = 512 << 20
+KEEP_BYTES = 256 << 20
 
 #: Arrays smaller than this are not worth remembering.
 MIN_BYTES = 1 << 20

@@ -57,7 +57,7 @@ Memory and the cap
 * the current device field (12 bytes a cell; the previous one is held only during a frame) and
   the host copy of the grid (12 bytes a cell);
 * the output buffers (``(n_lights + 1) * n_cells * 12`` bytes), updated in place frame to frame;
-* the device ray targets and id lists of the full pass, the changed-cell mask (1 byte a cell,
+* the device ray targets, per-ray step counts and id lists of the full pass, the changed-cell mask (1 byte a cell,
   Bresenham) or the per-slice counts (exact);
 * the **change log**: one :class:`ChangeRecord` per incremental frame since the last full
   computation -- the changed cells (id, old and new absorption: 28 bytes a cell), the object
@@ -428,7 +428,8 @@ class Propagator:
     def memory_breakdown(self) -> dict:
         """What :attr:`memory_bytes` counts, in bytes, by part."""
         ds, n = self._dscene, self._dscene.n_cells
-        static = sum(int(a.capacity) for a in (ds._ray_ends, ds._all_rays, ds._all_cells) if a is not None)
+        static = sum(int(a.capacity) for a in (ds._ray_ends, ds._all_rays, ds._all_cells, ds._ray_steps)
+                     if a is not None)
         static += ds.n_lights * (12 + 12 + 12 + 4)
         outputs = 0 if self._outputs is None else sum(int(a.capacity) for a in self._outputs)
         return {

@@ -54,7 +54,7 @@ ENV_THREADS = "WARP_MAS_THREADS"
 PIECES_PER_THREAD = 4
 
 #: Scratch buffers kept between launches, in bytes at most.
-KEEP_BYTES = 1 << 30
+KEEP_BYTES = 256 << 20
 
 
 def check_threads(threads, name: str = "threads") -> int | None:
