@@ -306,3 +306,18 @@ def test_host_buffers_are_reused_only_once_free():
     del view
     host_buffers.release()
     assert host_buffers.kept_bytes() == 0
+
+
+def test_concurrent_calls_share_the_pool_safely():
+    """Several user threads propagating at once (each splitting its launches) get what they
+    would get alone: the pool, the scratch buffers and the reused host arrays are not shared
+    between calls."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    scenes = [(scene_2d(LIGHTS_2D["middle"]), "bresenham"), (scene_3d(LIGHTS_3D["middle"]), "bresenham"),
+              (scene_2d(LIGHTS_2D["two"]), "exact"), (scene_3d(LIGHTS_3D["two"]), "exact")] * 2
+    alone = [wm.propagate(s, m, device=DEVICE, threads=1) for s, m in scenes]
+    with ThreadPoolExecutor(max_workers=4) as users:
+        together = list(users.map(lambda sm: wm.propagate(sm[0], sm[1], device=DEVICE, threads=3), scenes))
+    for a, b in zip(alone, together):
+        assert_same_result(a, b)
