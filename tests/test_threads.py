@@ -22,7 +22,7 @@ from warp_mas import incremental
 from warp_mas.incremental import Propagator
 from warp_mas.kernels import bresenham as kb
 from warp_mas.objects import Box, Disk, Sphere, rasterize
-from warp_mas.orthants import _reduce_planes, spill_size, split_axes, tasks, tasks_of_all_rays
+from warp_mas.orthants import _reduce_planes, candidate_splits, choose_split, makespan, spill_size, tasks, tasks_of_all_rays
 
 from devices import DEVICE
 
@@ -90,17 +90,22 @@ def test_batched_lights_are_bit_identical_for_every_thread_count(method):
         assert_same_result(results[0], other)
 
 
+@pytest.mark.parametrize("split", [0, 1, 2])
 @pytest.mark.parametrize("make, lights", list(cases()))
-def test_orthant_groups_share_only_the_light_planes(make, lights):
-    """Cast every (light, group) task alone: outside the light's planes no two tasks write the
-    same record, and the spill copy holds nothing but plane cells. This is what lets threads
-    cast them at once without racing (a race would only show now and then)."""
+def test_orthant_groups_share_only_the_light_planes(make, lights, split):
+    """Cast every (light, group) task alone, for each split: no two tasks write the same record
+    (outside the spill), nothing on the light's planes goes to the records, and the spill put
+    back gives the unsplit cast. This is what lets threads cast them at once without racing
+    (a race would only show now and then)."""
     scene = make(lights)
     ds = DeviceScene(scene, DEVICE, threads=1)
-    axes = split_axes(ds.shape3)
+    splits = candidate_splits(ds.shape3)
+    if split >= len(splits):
+        pytest.skip("no such split in 2D")
+    axes = splits[split]
     work = tasks(ds.light_cells_np, ds.ray_ends_np, np.arange(ds.n_rays, dtype=np.int32), axes)
     assert sum(len(ids) for _w, _l, ids in work) == ds.n_lights * ds.n_rays
-    cached = tasks_of_all_rays(scene.shape, ds.light_cells_np)  # what a full cast uses
+    cached = tasks_of_all_rays(scene.shape, ds.light_cells_np, axes)  # what a full cast uses
     assert [(w, l) for w, l, _ in cached] == [(w, l) for w, l, _ in work]
     assert all(np.array_equal(a[2], b[2]) for a, b in zip(cached, work))
     owner = np.full((ds.n_lights, ds.n_cells), -1)
@@ -321,3 +326,26 @@ def test_concurrent_calls_share_the_pool_safely():
         together = list(users.map(lambda sm: wm.propagate(sm[0], sm[1], device=DEVICE, threads=3), scenes))
     for a, b in zip(alone, together):
         assert_same_result(a, b)
+
+
+def test_split_choice_weighs_balance_against_the_spill_test():
+    scene = scene_3d(LIGHTS_3D["middle"])
+    ds = DeviceScene(scene, DEVICE, threads=1)
+    assert makespan([5, 4, 3, 3], 2) == 8 and makespan([5, 4, 3, 3], 1) == 15 and makespan([9, 1], 4) == 9
+    axes_2, work_2 = choose_split(scene.shape, ds.light_cells_np, 2)
+    axes_16, work_16 = choose_split(scene.shape, ds.light_cells_np, 16)
+    assert axes_2 == (1, 1, 1)  # a light in the middle: 8 even groups, no diagonals needed
+    assert len(work_16) > len(work_2) and axes_16 != (1, 1, 1)
+
+
+@pytest.mark.parametrize("make, lights", [pytest.param(scene_2d, LIGHTS_2D["corner"], id="2d-corner"),
+                                          pytest.param(scene_3d, LIGHTS_3D["middle"], id="3d-middle"),
+                                          pytest.param(scene_3d, LIGHTS_3D["two"], id="3d-two")])
+def test_many_threads_use_the_diagonals_and_keep_the_bits(make, lights):
+    scene = make(lights)
+    ds = DeviceScene(scene, DEVICE, threads=1)
+    axes, _work = choose_split(scene.shape, ds.light_cells_np, 12)
+    assert max(axes) == 2  # this many threads are worth the diagonal spill test
+    one = wm.propagate(scene, "bresenham", device=DEVICE, threads=1)
+    many = wm.propagate(scene, "bresenham", device=DEVICE, threads=12)
+    assert_same_result(one, many)

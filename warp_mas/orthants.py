@@ -1,21 +1,29 @@
-"""Bresenham rays grouped by the orthant of their end around the light: scatters that CPU
-threads can run at the same time without sharing memory.
+"""Bresenham rays grouped by where their end lies around the light: scatters that CPU threads
+can run at the same time without sharing memory.
 
-A Bresenham ray moves monotonically along every axis, so a ray from light cell ``L`` to an end
-cell ``E`` with ``E_i >= L_i`` only visits cells with ``p_i >= L_i``, and one with ``E_i < L_i``
-only cells with ``p_i <= L_i``. Group a light's rays by the side of ``L`` their end lies on,
-along every axis the grid extends in (4 groups in 2D, 8 in 3D): two groups then share no cell
-except on the light's planes ``p_i == L_i``. The deposit kernel
-(``warp_mas.kernels.bresenham.bresenham_deposit``) writes the cells of those planes to a small
-``spill`` array instead (the three planes of each light, ``spill_size``); each thread has its
-own, and they are added into the blackboard's planes afterwards (integers: exact, in any
-order). The rest goes straight into the
-blackboard, and no two threads ever write the same record: the blackboard is bit-identical
-to a one-thread cast.
+A Bresenham ray moves monotonically along every axis, and along each axis it has made, at
+every step, a number of moves that grows with that axis's distance (the closed form
+``floor((2 d k + n - 1) / (2 n))``). So a ray from light cell ``L`` to end cell ``E``
+
+* with ``E_i >= L_i`` only visits cells with ``p_i >= L_i`` (and one with ``E_i < L_i`` only
+  cells with ``p_i <= L_i``), and
+* with ``|E_a - L_a| >= |E_b - L_b|`` only visits cells with ``|p_a - L_a| >= |p_b - L_b|``.
+
+Group a light's rays by the side of ``L`` their end lies on along every axis the grid extends
+in, and by which of each pair of axes they move further along: 8 groups in 2D, 64 codes (48
+non-empty orders) in 3D. Two groups then share no cell except on the light's planes
+``p_i == L_i`` and its diagonals ``|p_a - L_a| == |p_b - L_b|``. The deposit kernel
+(``warp_mas.kernels.bresenham.bresenham_deposit``, ``spill_index``) writes the cells of those
+planes and diagonals to a small ``spill`` array instead (``spill_size``: a few times the area
+of a face per light); each thread has its own, and they are added into the blackboard
+afterwards (integers: exact, in any order). The rest goes straight into the blackboard, and no
+two threads ever write the same record: the blackboard is bit-identical to a one-thread cast.
 
 Different lights never share a record, so the tasks are (light, group) pairs, handed out
 largest first (their work is the summed ray lengths). How far this scales depends on the
-light: one in the middle of a 3D room gives 8 groups of similar work, one in a corner one.
+light: under the ceiling of the 128^3 benchmark room the largest of its 48 groups holds 9% of
+the steps (at most about 10x), near the top of the 2D 1024^2 room the largest of 8 holds 33%
+(at most 3x).
 """
 
 from __future__ import annotations
@@ -34,24 +42,76 @@ NO_SPLIT = (0, 0, 0)
 
 
 def split_axes(shape3) -> tuple[int, int, int]:
-    """The axes the groups split along: every axis with more than one cell."""
-    return tuple(int(n > 1) for n in shape3)
+    """The finest split: 2 (by side, and pairwise by distance) for every axis with more than
+    one cell, 0 for the others."""
+    return tuple(2 * int(n > 1) for n in shape3)
+
+
+def candidate_splits(shape3) -> list[tuple[int, int, int]]:
+    """The splits :func:`choose_split` weighs: by side only (planes), then with the diagonals
+    of the last two axes, then of every pair (3D)."""
+    extended = [i for i in range(3) if shape3[i] > 1]
+    sides = tuple(int(n > 1) for n in shape3)
+    out = [sides]
+    if len(extended) >= 2:
+        out.append(tuple(2 if i in extended[-2:] else sides[i] for i in range(3)))
+    if len(extended) == 3:
+        out.append(split_axes(shape3))
+    return out
+
+
+#: CPU cost of a deposit step under each split, relative to the plain deposit, by the number
+#: of axis pairs whose diagonals spill (measured at 3D 128^3: planes only cost nothing
+#: measurable, one pair about 10%, all three about 25%).
+SPLIT_COST = {0: 1.0, 1: 1.1, 3: 1.25}
+
+
+def diagonal_pairs(axes) -> int:
+    coned = sum(1 for a in axes if a > 1)
+    return coned * (coned - 1) // 2
+
+
+def makespan(work: list[int], threads: int) -> int:
+    """The longest thread's work when tasks of ``work`` (largest first) go to whichever thread
+    is least loaded, as the pool hands them out."""
+    loads = [0] * max(1, threads)
+    for w in sorted(work, reverse=True):
+        loads[loads.index(min(loads))] += w
+    return max(loads)
+
+
+def choose_split(grid, light_cells: np.ndarray, threads: int):
+    """``(axes, tasks)`` of the candidate split with the shortest estimated time on
+    ``threads`` threads (:data:`SPLIT_COST` times the makespan): more groups balance more
+    threads, but their spill test costs every step."""
+    best = None
+    for axes in candidate_splits(volume_shape(grid)):
+        work = tasks_of_all_rays(grid, light_cells, axes)
+        estimate = SPLIT_COST[diagonal_pairs(axes)] * makespan([w for w, _l, _ids in work], threads)
+        if best is None or estimate < best[0]:
+            best = (estimate, axes, work)
+    return best[1], best[2]
 
 
 def tasks(light_cells: np.ndarray, ray_ends: np.ndarray, ray_ids: np.ndarray, axes) -> list[tuple]:
     """``(work, light, ids)`` for every non-empty (light, group), largest work first.
 
-    ``ids`` are the ray ids of the group in their original order (neighbouring rays stay
+    A group is the side of the light that a ray's end lies on along each flagged axis and,
+    for each pair of axes flagged 2, which of the two the ray moves further along. ``ids`` are the group's ray ids in their original order (neighbouring rays stay
     neighbours, which keeps the deposits' cache locality); ``work`` their summed lengths.
     """
     ends = ray_ends[ray_ids]
+    coned = [i for i in range(3) if axes[i] > 1]
     out = []
     for l, home in enumerate(light_cells):
         code = np.zeros(len(ray_ids), np.int64)
         for i in range(3):
             if axes[i]:
                 code |= (ends[:, i] >= home[i]).astype(np.int64) << i
-        length = np.abs(ends - home).max(axis=1) + 1
+        distance = np.abs(ends - home)
+        for j, (a, b) in enumerate((a, b) for a in coned for b in coned if a < b):
+            code |= (distance[:, a] >= distance[:, b]).astype(np.int64) << (3 + j)
+        length = distance.max(axis=1) + 1
         for group in np.unique(code):
             chosen = code == group
             out.append((int(length[chosen].sum()), l, np.ascontiguousarray(ray_ids[chosen], dtype=np.int32)))
@@ -59,42 +119,66 @@ def tasks(light_cells: np.ndarray, ray_ends: np.ndarray, ray_ids: np.ndarray, ax
     return out
 
 
+#: The diagonal parts of a spill row: (axis a, axis b, third axis c), in ``spill_index`` order.
+DIAGONALS = ((0, 1, 2), (0, 2, 1), (1, 2, 0))
+
+
 def spill_size(shape3) -> int:
-    """Entries of one light's spill row: the three light planes (``kernels.bresenham.spill_index``)."""
-    nz, ny, nx = (int(n) for n in shape3)
-    return ny * nx + nz * nx + nz * ny
+    """Entries of one light's spill row (``kernels.bresenham.spill_index``): the three light
+    planes, then two diagonals for each pair of axes."""
+    n = [int(v) for v in shape3]
+    planes = n[1] * n[2] + n[0] * n[2] + n[0] * n[1]
+    return planes + sum(2 * n[a] * n[c] for a, _b, c in DIAGONALS)
 
 
-@functools.lru_cache(maxsize=8)
-def _tasks_of_all_rays(grid: tuple, light_cells_bytes: bytes, n_lights: int) -> list[tuple]:
+@functools.lru_cache(maxsize=16)
+def _tasks_of_all_rays(grid: tuple, light_cells_bytes: bytes, n_lights: int, axes: tuple) -> list[tuple]:
     light_cells = np.frombuffer(light_cells_bytes, np.int32).reshape(n_lights, 3)
     ends = boundary_cells(grid)
-    return tasks(light_cells, ends, np.arange(len(ends), dtype=np.int32), split_axes(volume_shape(grid)))
+    return tasks(light_cells, ends, np.arange(len(ends), dtype=np.int32), axes)
 
 
-def tasks_of_all_rays(grid, light_cells: np.ndarray) -> list[tuple]:
-    """:func:`tasks` for every ray of a grid (``(ny, nx)`` or ``(nz, ny, nx)``), kept for the
-    last few grids and light sets (the grouping depends on nothing else)."""
+def tasks_of_all_rays(grid, light_cells: np.ndarray, axes=None) -> list[tuple]:
+    """:func:`tasks` for every ray of a grid (``(ny, nx)`` or ``(nz, ny, nx)``; ``axes``
+    default :func:`split_axes`), kept for the last few grids, light sets and splits (the
+    grouping depends on nothing else)."""
     cells = np.ascontiguousarray(light_cells, np.int32)
-    return _tasks_of_all_rays(tuple(int(n) for n in grid), cells.tobytes(), len(cells))
+    grid = tuple(int(n) for n in grid)
+    axes = split_axes(volume_shape(grid)) if axes is None else tuple(int(a) for a in axes)
+    return _tasks_of_all_rays(grid, cells.tobytes(), len(cells), axes)
 
 
 def _reduce_planes(records: np.ndarray, spills: list[np.ndarray], light_cells: np.ndarray, shape3, axes):
-    """Add every spill (``(n_lights, spill_size, 4)`` int64) into the light planes of
-    ``records`` (``(n_lights, n_cells, 4)``) and zero it (a cell on several planes is in the
-    first one's part only)."""
-    nz, ny, nx = grid = tuple(int(n) for n in shape3)
-    parts = [(0, (ny, nx)), (ny * nx, (nz, nx)), (ny * nx + nz * nx, (nz, ny))]
+    """Add every spill (``(n_lights, spill_size, 4)`` int64) into the cells of ``records``
+    (``(n_lights, n_cells, 4)``) it stands for, and zero it. A cell that lies on several planes
+    or diagonals is in the first one's part only, so nothing is added twice."""
+    n = grid = tuple(int(v) for v in shape3)
+    planes = [(0, (n[1], n[2])), (n[1] * n[2], (n[0], n[2])), (n[1] * n[2] + n[0] * n[2], (n[0], n[1]))]
     for spill in spills:
         for l, home in enumerate(light_cells):
             target = records[l].reshape(grid + (4,))
             for i in range(3):
                 if axes[i]:
-                    start, shape = parts[i]
+                    start, shape = planes[i]
                     source = spill[l, start:start + shape[0] * shape[1]]
                     t = target[(slice(None),) * i + (int(home[i]),)]
                     np.add(t, source.reshape(shape + (4,)), out=t)
                     source.fill(0)
+            base = sum(a * b for _s, (a, b) in planes)
+            for a, b, c in DIAGONALS:
+                size = 2 * n[a] * n[c]
+                if axes[a] > 1 and axes[b] > 1:
+                    source = spill[l, base:base + size].reshape(2, n[a], n[c], 4)
+                    along = np.arange(n[a])
+                    for k, sign in ((0, 1), (1, -1)):
+                        other = int(home[b]) + sign * (along - int(home[a]))
+                        inside = (other >= 0) & (other < n[b])
+                        index = [None] * 3
+                        index[a], index[b] = along[inside][:, None], other[inside][:, None]
+                        index[c] = np.arange(n[c])[None, :]
+                        target[tuple(index)] += source[k, along[inside]]
+                    source.fill(0)
+                base += size
 
 
 def cast_in_groups(transmission: wp.array, shape3, light_cells: wp.array, light_cells_np: np.ndarray,
@@ -103,13 +187,13 @@ def cast_in_groups(transmission: wp.array, shape3, light_cells: wp.array, light_
     """Cast the rays ``ray_ids`` of every light (as ``bresenham_deposit`` over ``(n_lights,
     n_ids)``) on CPU threads, one (light, group) task at a time per thread. ``grid`` (the
     scene's shape) says that the ids are every ray of that grid in order: their grouping is
-    then cached."""
+    then cached, and the split chosen among :func:`candidate_splits` for the thread count."""
     device = records.device
-    axes = split_axes(shape3)
     shape_vec = wp.vec3i(*shape3)
     if grid is not None:
-        work = tasks_of_all_rays(grid, light_cells_np)
-    else:
+        axes, work = choose_split(grid, light_cells_np, threads)
+    else:  # a subset (incremental): the planes, whose test costs nothing
+        axes = candidate_splits(shape3)[0]
         work = tasks(light_cells_np, ray_ends_np, ray_ids.numpy(), axes)
     workers = min(threads, len(work))
     host = records.numpy()
@@ -119,6 +203,7 @@ def cast_in_groups(transmission: wp.array, shape3, light_cells: wp.array, light_
     spill_arrays = [wp.array(s, dtype=records.dtype, device=device, copy=False) for s in spills]
     wp.load_module(kb.bresenham_deposit.module, device=device)
     ids_arrays = [wp.array(ids, dtype=wp.int32, device=device) for _w, _l, ids in work]
+
     def run(worker, k):
         _w, l, ids = work[k]
         wp.launch(kb.bresenham_deposit, dim=(1, len(ids)),

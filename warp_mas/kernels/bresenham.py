@@ -53,17 +53,53 @@ def bresenham_step(p: wp.vec3i, e: wp.vec3i, d: wp.vec3i, s: wp.vec3i, n: int):
 
 
 @wp.func
+def diagonal_slot(da: int, db: int) -> int:
+    """0 where ``db == da``, 1 where ``db == -da``, -1 off both diagonals."""
+    if db == da:
+        return 0
+    if db == -da:
+        return 1
+    return -1
+
+
+@wp.func
 def spill_index(p: wp.vec3i, home: wp.vec3i, split_axes: wp.vec3i, shape: wp.vec3i) -> int:
-    """Where cell ``p`` goes in a spill row when it lies on a plane ``p_i == home_i`` of a
-    flagged axis, else -1. A spill row holds the three planes one after the other, each in the
-    raster order of its two other axes (``ny*nx``, then ``nz*nx``, then ``nz*ny`` entries); a
-    cell on several planes goes to the first (``warp_mas.orthants.spill_size``)."""
+    """Where cell ``p`` goes in a spill row, or -1 for the records.
+
+    A cell on a plane ``p_i == home_i`` of a flagged axis (``split_axes[i] >= 1``) spills, and
+    so does, where two axes ``a < b`` are flagged with 2, a cell on their diagonals
+    ``p_b - home_b == +-(p_a - home_a)``: those separate the rays by their major axis. A spill
+    row holds the three planes (each in the raster order of its two other axes: ``ny*nx``, then
+    ``nz*nx``, then ``nz*ny`` entries), then the two diagonals of the pairs (0, 1), (0, 2) and
+    (1, 2) (indexed by the diagonal, ``p_a`` and the third axis: ``2*nz*nx``, ``2*nz*ny``,
+    ``2*ny*nz``). A cell on several goes to the first (``warp_mas.orthants.spill_size``)."""
+    n0 = shape[0]
+    n1 = shape[1]
+    n2 = shape[2]
     if split_axes[0] != 0 and p[0] == home[0]:
-        return p[1] * shape[2] + p[2]
+        return p[1] * n2 + p[2]
     if split_axes[1] != 0 and p[1] == home[1]:
-        return shape[1] * shape[2] + p[0] * shape[2] + p[2]
+        return n1 * n2 + p[0] * n2 + p[2]
     if split_axes[2] != 0 and p[2] == home[2]:
-        return shape[1] * shape[2] + shape[0] * shape[2] + p[0] * shape[1] + p[1]
+        return n1 * n2 + n0 * n2 + p[0] * n1 + p[1]
+    base = n1 * n2 + n0 * n2 + n0 * n1
+    d0 = p[0] - home[0]
+    d1 = p[1] - home[1]
+    d2 = p[2] - home[2]
+    if split_axes[0] > 1 and split_axes[1] > 1:
+        k = diagonal_slot(d0, d1)
+        if k >= 0:
+            return base + (k * n0 + p[0]) * n2 + p[2]
+    base += 2 * n0 * n2
+    if split_axes[0] > 1 and split_axes[2] > 1:
+        k = diagonal_slot(d0, d2)
+        if k >= 0:
+            return base + (k * n0 + p[0]) * n1 + p[1]
+    base += 2 * n0 * n1
+    if split_axes[1] > 1 and split_axes[2] > 1:
+        k = diagonal_slot(d1, d2)
+        if k >= 0:
+            return base + (k * n1 + p[1]) * n0 + p[0]
     return -1
 
 
