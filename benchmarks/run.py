@@ -4,7 +4,11 @@
     python benchmarks/run.py                  # every case, 256^3 included
     python benchmarks/run.py --only propagate # one group: propagate, breakdown, 3d, gradients,
                                               # incremental, render, startup, distributed,
-                                              # interreflection
+                                              # interreflection, threads
+    WARP_MAS_THREADS=N python benchmarks/run.py --only threads  # 1 and N CPU threads side by side
+
+Every Warp row runs with the default thread count (``WARP_MAS_THREADS``, else every CPU this
+process may use) unless it says ``threads``.
 
 Propagation rows: ``case``, ``impl`` (reference, numpy, warp-cpu, warp-cuda where a GPU exists;
 ``warp-cpu`` is the whole ``wm.propagate`` with shading and copies back, ``warp-cpu-blackboard``
@@ -213,6 +217,7 @@ GROUPS = {
     "startup": lambda quick: bench_module("bench_startup", quick),
     "distributed": lambda quick: bench_module("bench_distributed", quick),
     "interreflection": lambda quick: bench_module("bench_interreflection", quick),
+    "threads": lambda quick: bench_module("bench_threads", quick),
 }
 
 

@@ -160,6 +160,15 @@ def _check_memory(scene, device, command: str) -> None:
     check_memory(scene, True, device, caller=f"warp-mas {command}")
 
 
+def _check_threads(threads):
+    """``--threads`` (or, without it, ``$WARP_MAS_THREADS``) checked before any work."""
+    from .threads import resolve_threads
+
+    if threads is not None and threads < 1:
+        raise CommandError(f"--threads must be >= 1, got {threads}")
+    resolve_threads(threads)
+
+
 def _load(args):
     from .scenefile import load_scene
 
@@ -244,7 +253,8 @@ def cmd_render(args) -> None:
             result = propagate(scene, method, combine, samples=samples, device=device,
                                progress=Progress(f"propagating toward {n_rays}",
                                                  "ray" if method == "bresenham" else "cell"),
-                               client=client, **({"bounces": bounces} if bounces else {}))
+                               client=client, threads=args.threads,
+                               **({"bounces": bounces} if bounces else {}))
         finally:
             if client is not None:
                 client.close()
@@ -289,7 +299,7 @@ def cmd_compare(args) -> None:
         panels["shadow volumes"] = shadow_volume(scene, combine=combine).shading
         t2 = time.perf_counter()
         panels[f"light ray-casting ({method})"] = propagate(scene, method, combine, samples=samples,
-                                                            device=device).shading
+                                                            device=device, threads=args.threads).shading
         t3 = time.perf_counter()
         _say(f"{scene.name}: shadow mapping {t1 - t0:.3f} s, shadow volumes {t2 - t1:.3f} s, "
              f"ray casting {t3 - t2:.3f} s")
@@ -315,13 +325,13 @@ def cmd_animate(args) -> None:
     device = _check_device(args.device)
     from .animate import animate
 
-    _prepare_kernels(args.device, method, "incremental")
+    _prepare_kernels(device, method, "incremental")
     client = _client(args)
     start = time.perf_counter()
     try:
         rows = animate(scene, outdir, method=method, combine=combine, samples=samples, device=device,
                        frames=args.frames, progress=_say, objects=args.objects, client=client,
-                       inputs=[args.scene], **_look(args))
+                       inputs=[args.scene], threads=args.threads, **_look(args))
     finally:
         if client is not None:
             client.close()
@@ -355,9 +365,10 @@ def cmd_view(args) -> None:
         start = time.perf_counter()
         result = propagate(scene, method, combine, samples=samples, device=device,
                            progress=Progress("propagating", "ray" if method == "bresenham" else "cell"),
-                           bounces=bounces)
+                           bounces=bounces, threads=args.threads)
         t1 = time.perf_counter()
-        image, stops, camera = camera_view(scene, result, exposure=args.exposure, device=device, camera=camera)
+        image, stops, camera = camera_view(scene, result, exposure=args.exposure, device=device, camera=camera,
+                                          threads=args.threads)
         t2 = time.perf_counter()
         _say(f"{scene.name}: propagated in {t1 - start:.3f} s ({method}), rendered {image.shape[1]}x{image.shape[0]} "
              f"view in {t2 - t1:.3f} s")
@@ -433,6 +444,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="preview display gamma, or 'srgb' (default 1: pixel value = shading, as in the paper)")
         p.add_argument("--no-objects", dest="objects", action="store_false",
                        help="2D previews: do not draw the objects over the shading")
+        p.add_argument("--threads", type=int, default=None,
+                       help="CPU threads (default: $WARP_MAS_THREADS, else every CPU this process may use)")
 
     def scheduler(p):
         p.add_argument("--scheduler", metavar="ADDRESS", default=None,
@@ -474,6 +487,7 @@ def main(argv=None) -> int:
             raise CommandError(f"scene file {args.scene!r} does not exist")
         if not Path(args.scene).is_file():
             raise CommandError(f"scene file {args.scene!r} is not a file")
+        _check_threads(args.threads)
         args.func(args)
     except (CommandError, ValueError, TypeError, OSError) as exc:
         print(f"warp-mas: error: {exc}", file=sys.stderr)

@@ -12,16 +12,19 @@ import copy
 import numpy as np
 import warp as wp
 
+from . import host_buffers
 from .kernels.exact import brick_count, mark_bricks
 from .kernels.shading import FALLOFF_CODES
 from .quiet import init_warp
 from .rays import boundary_cells, light_cells, volume_positions, volume_shape
 from .scene import Scene
+from .threads import bounds, by_rows, resolve_threads, run_pieces
 
 
-def transmission_of(absorption: np.ndarray) -> np.ndarray:
-    """``1 - a`` per cell in float32, the factor of one Bresenham step."""
-    return np.float32(1.0) - absorption.astype(np.float32)
+def transmission_of(absorption: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """``1 - a`` per cell in float32, the factor of one Bresenham step (one pass, into ``out``
+    or a new array)."""
+    return np.subtract(np.float32(1.0), absorption, dtype=np.float32, out=out)
 
 
 #: Extinction standing for ``a = 1``: ``exp(-1e30 * l)`` is 0 for any length above 1e-28, and a
@@ -29,28 +32,47 @@ def transmission_of(absorption: np.ndarray) -> np.ndarray:
 OPAQUE_EXTINCTION = 1.0e30
 
 
-def extinction_of(absorption: np.ndarray) -> np.ndarray:
-    """``sigma = -ln(1 - a)`` per cell length, float32; ``OPAQUE_EXTINCTION`` for opaque cells."""
+def extinction_of(absorption: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """``sigma = -ln(1 - a)`` per cell length, float32 (into ``out`` or a new array);
+    ``OPAQUE_EXTINCTION`` for opaque cells. The logarithm (in float64) is taken only where
+    ``a > 0``: empty cells are 0 either way."""
+    absorption = np.asarray(absorption)
+    sigma = np.zeros(absorption.shape, np.float32) if out is None else out
+    if out is not None:
+        sigma.fill(0)
+    where = absorption > 0
     with np.errstate(divide="ignore"):
-        sigma = -np.log1p(-absorption.astype(np.float64))
-    return np.minimum(sigma, OPAQUE_EXTINCTION).astype(np.float32)
+        values = -np.log1p(-absorption[where].astype(np.float64))
+    sigma[where] = np.minimum(values, OPAQUE_EXTINCTION).astype(np.float32)
+    return sigma
 
 
-def absorbing_box(absorption: np.ndarray) -> tuple[tuple[int, int, int], tuple[int, int, int]]:
+def absorbing_box(absorption: np.ndarray, threads: int = 1) -> tuple[tuple[int, int, int], tuple[int, int, int]]:
     """Lower and upper (exclusive) cell corner of the cells that absorb anything, as 3D
-    ``(z, y, x)``; an empty box ``(0,0,0), (0,0,0)`` for an empty grid."""
-    occupied = np.any(absorption > 0, axis=-1)
-    if absorption.ndim == 3:
-        occupied = occupied[None]
-    if not occupied.any():
+    ``(z, y, x)``; an empty box ``(0,0,0), (0,0,0)`` for an empty grid. Slabs of the first axis
+    are scanned on ``threads`` threads (NumPy releases the GIL); the box is the same."""
+    grid = absorption if absorption.ndim == 4 else absorption[None]
+    n0 = grid.shape[0]
+    slabs = bounds(n0, min(n0, 4 * max(1, int(threads))))
+    seen = [None] * len(slabs)
+
+    def scan(_worker, k):
+        occupied = np.any(grid[slabs[k][0]:slabs[k][1]] > 0, axis=-1)
+        seen[k] = (occupied.any(axis=(1, 2)), occupied.any(axis=(0, 2)), occupied.any(axis=(0, 1)))
+
+    run_pieces(len(slabs), scan, threads)
+    along = [np.concatenate([s[0] for s in seen]), np.logical_or.reduce([s[1] for s in seen]),
+             np.logical_or.reduce([s[2] for s in seen])]
+    if not along[0].any():
         return (0, 0, 0), (0, 0, 0)
-    lo, hi = [], []
-    for axis in range(3):
-        other = tuple(a for a in range(3) if a != axis)
-        where = np.flatnonzero(occupied.any(axis=other))
-        lo.append(int(where[0]))
-        hi.append(int(where[-1]) + 1)
-    return tuple(lo), tuple(hi)
+    where = [np.flatnonzero(a) for a in along]
+    return tuple(int(w[0]) for w in where), tuple(int(w[-1]) + 1 for w in where)
+
+
+def upload_vec3(values: np.ndarray, device) -> wp.array:
+    """A ``(n, 3)`` float32 array that nothing else holds, as a ``wp.vec3`` device array; on the
+    CPU it is wrapped, not copied."""
+    return wp.array(values, dtype=wp.vec3, device=device, copy=not device.is_cpu)
 
 
 def make_bricks(extinction: wp.array, shape3, device) -> wp.array:
@@ -64,9 +86,11 @@ def make_bricks(extinction: wp.array, shape3, device) -> wp.array:
 class DeviceScene:
     """Device arrays of a scene: absorption-derived grids, light data and ray targets."""
 
-    def __init__(self, scene: Scene, device=None):
+    def __init__(self, scene: Scene, device=None, *, threads: int | None = None):
         init_warp(device)  # without Warp's CUDA driver notice on a CPU-only machine
         self.device = wp.get_device(device)
+        #: CPU threads the kernels of this scene are split over (``warp_mas.threads``).
+        self.threads = resolve_threads(threads)
         self.grid = scene.shape
         self.ndim = scene.ndim
         self.shape3 = volume_shape(self.grid)
@@ -87,6 +111,7 @@ class DeviceScene:
         self.light_radiance = wp.array(radiance, dtype=wp.vec3, device=self.device)
         self.light_falloff = wp.array(falloff, dtype=wp.int32, device=self.device)
         self._ray_ends = None
+        self._ray_steps = None
         self._all_rays = None
         self._all_cells = None
         self.set_absorption(scene.absorption)
@@ -103,6 +128,7 @@ class DeviceScene:
         for name in ("light_positions_np", "light_cells_np", "radiance_np", "light_positions", "light_positions64",
                      "light_cells", "light_radiance", "light_falloff"):
             setattr(sub, name, getattr(self, name)[lo:hi])
+        sub._ray_steps = None if self._ray_steps is None else self._ray_steps[lo:hi]
         return sub
 
     def set_absorption(self, absorption: np.ndarray):
@@ -114,20 +140,29 @@ class DeviceScene:
         self._box = None
         self._bricks = None
 
+    def _field(self, of) -> wp.array:
+        """``of(absorption rows, out rows)`` of the whole grid on the device. On the CPU it is
+        written by slices of rows on the scene's threads, into a host array an earlier call
+        left free (``host_buffers``: no page faults)."""
+        flat = self.absorption_np.reshape(self.n_cells, 3)
+        if not self.device.is_cpu:
+            return upload_vec3(of(flat), self.device)
+        out = host_buffers.take(flat.shape, np.float32, zero=False)
+        by_rows(lambda lo, hi: of(flat[lo:hi], out[lo:hi]), self.n_cells, self.threads)
+        return upload_vec3(out, self.device)
+
     @property
     def transmission(self) -> wp.array:
         """``1 - a`` per cell, ``(n_cells,)`` vec3: what one Bresenham step multiplies by."""
         if self._transmission is None:
-            flat = self.absorption_np.reshape(self.n_cells, 3)
-            self._transmission = wp.array(transmission_of(flat), dtype=wp.vec3, device=self.device)
+            self._transmission = self._field(transmission_of)
         return self._transmission
 
     @property
     def extinction(self) -> wp.array:
         """``-ln(1 - a)`` per cell length, ``(n_cells,)`` vec3: what the exact march integrates."""
         if self._extinction is None:
-            flat = self.absorption_np.reshape(self.n_cells, 3)
-            self._extinction = wp.array(extinction_of(flat), dtype=wp.vec3, device=self.device)
+            self._extinction = self._field(extinction_of)
         return self._extinction
 
     @property
@@ -142,14 +177,14 @@ class DeviceScene:
     def box_lo(self) -> wp.vec3i:
         """Lower cell corner of the absorbing cells' bounding box (3D, ``(z, y, x)``)."""
         if self._box is None:
-            self._box = absorbing_box(self.absorption_np)
+            self._box = absorbing_box(self.absorption_np, self.threads)
         return wp.vec3i(*self._box[0])
 
     @property
     def box_hi(self) -> wp.vec3i:
         """Upper (exclusive) cell corner of the absorbing cells' bounding box."""
         if self._box is None:
-            self._box = absorbing_box(self.absorption_np)
+            self._box = absorbing_box(self.absorption_np, self.threads)
         return wp.vec3i(*self._box[1])
 
     @property
@@ -162,6 +197,14 @@ class DeviceScene:
         if self._ray_ends is None:
             self._ray_ends = wp.array(self.ray_ends_np, dtype=wp.vec3i, device=self.device)
         return self._ray_ends
+
+    @property
+    def ray_steps(self) -> wp.array:
+        """Cells each light's ray wrote at its last cast, ``(n_lights, n_rays)`` int32 (written
+        by ``bresenham_deposit``): the work count without a pass over the blackboard."""
+        if self._ray_steps is None:
+            self._ray_steps = wp.zeros((self.n_lights, self.n_rays), dtype=wp.int32, device=self.device)
+        return self._ray_steps
 
     @property
     def n_rays(self) -> int:

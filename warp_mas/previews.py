@@ -75,7 +75,7 @@ def shading_picture(scene, shading, *, exposure="auto", curve: str = PREVIEW_CUR
 
 
 def camera_view(scene, result, *, exposure="auto", samples: int | None = None, colors="material", device=None,
-                camera=None):
+                camera=None, threads: int | None = None):
     """Render a 3D scene through its camera with an automatic exposure.
 
     The exposure (``"auto"``) shows the lit level of the cells that are not opaque (their
@@ -105,12 +105,13 @@ def camera_view(scene, result, *, exposure="auto", samples: int | None = None, c
         # shading's percentile says little about what the camera sees: expose the image itself
         # (one ray per pixel, unexposed, over black), as a camera's meter would.
         probe = render_view(scene, result, camera, exposure=1.0, samples=1, colors=colors, device=device,
-                            background=(0.0, 0.0, 0.0))
+                            background=(0.0, 0.0, 0.0), threads=threads)
         stops = auto_exposure(np.asarray(probe), percentile=IMAGE_METER_PERCENTILE)
     else:
         stops = resolve_exposure(shading, exposure, mask=np.asarray(scene.absorption).min(axis=-1) < 1.0)
     image = render_view(scene, result, camera, exposure=float(2.0 ** stops),
-                        samples=DEFAULT_SAMPLES if samples is None else samples, colors=colors, device=device)
+                        samples=DEFAULT_SAMPLES if samples is None else samples, colors=colors, device=device,
+                        threads=threads)
     return image, stops, camera
 
 

@@ -52,6 +52,57 @@ def bresenham_step(p: wp.vec3i, e: wp.vec3i, d: wp.vec3i, s: wp.vec3i, n: int):
     return q, f
 
 
+@wp.func
+def diagonal_slot(da: int, db: int) -> int:
+    """0 where ``db == da``, 1 where ``db == -da``, -1 off both diagonals."""
+    if db == da:
+        return 0
+    if db == -da:
+        return 1
+    return -1
+
+
+@wp.func
+def spill_index(p: wp.vec3i, home: wp.vec3i, split_axes: wp.vec3i, shape: wp.vec3i) -> int:
+    """Where cell ``p`` goes in a spill row, or -1 for the records.
+
+    A cell on a plane ``p_i == home_i`` of a flagged axis (``split_axes[i] >= 1``) spills, and
+    so does, where two axes ``a < b`` are flagged with 2, a cell on their diagonals
+    ``p_b - home_b == +-(p_a - home_a)``: those separate the rays by their major axis. A spill
+    row holds the three planes (each in the raster order of its two other axes: ``ny*nx``, then
+    ``nz*nx``, then ``nz*ny`` entries), then the two diagonals of the pairs (0, 1), (0, 2) and
+    (1, 2) (indexed by the diagonal, ``p_a`` and the third axis: ``2*nz*nx``, ``2*nz*ny``,
+    ``2*ny*nz``). A cell on several goes to the first (``warp_mas.orthants.spill_size``)."""
+    n0 = shape[0]
+    n1 = shape[1]
+    n2 = shape[2]
+    if split_axes[0] != 0 and p[0] == home[0]:
+        return p[1] * n2 + p[2]
+    if split_axes[1] != 0 and p[1] == home[1]:
+        return n1 * n2 + p[0] * n2 + p[2]
+    if split_axes[2] != 0 and p[2] == home[2]:
+        return n1 * n2 + n0 * n2 + p[0] * n1 + p[1]
+    base = n1 * n2 + n0 * n2 + n0 * n1
+    d0 = p[0] - home[0]
+    d1 = p[1] - home[1]
+    d2 = p[2] - home[2]
+    if split_axes[0] > 1 and split_axes[1] > 1:
+        k = diagonal_slot(d0, d1)
+        if k >= 0:
+            return base + (k * n0 + p[0]) * n2 + p[2]
+    base += 2 * n0 * n2
+    if split_axes[0] > 1 and split_axes[2] > 1:
+        k = diagonal_slot(d0, d2)
+        if k >= 0:
+            return base + (k * n0 + p[0]) * n1 + p[1]
+    base += 2 * n0 * n1
+    if split_axes[1] > 1 and split_axes[2] > 1:
+        k = diagonal_slot(d1, d2)
+        if k >= 0:
+            return base + (k * n1 + p[1]) * n0 + p[0]
+    return -1
+
+
 @wp.kernel(enable_backward=False)
 def bresenham_deposit(
     transmission: wp.array(dtype=wp.vec3),
@@ -60,25 +111,46 @@ def bresenham_deposit(
     ray_ends: wp.array(dtype=wp.vec3i),
     ray_ids: wp.array(dtype=wp.int32),
     sign: wp.int64,
+    split_axes: wp.vec3i,
     records: wp.array2d(dtype=vec4l),
+    spill: wp.array2d(dtype=vec4l),
+    ray_steps: wp.array2d(dtype=wp.int32),
 ):
     """Cast ray ``ray_ids[r]`` of light ``l`` for every launch index ``(l, r)``.
 
     Every visited cell multiplies the ray's transmittance by its own ``1 - a`` and then writes
     the modulated ray to the blackboard (``sign`` = +1 adds it, -1 takes it back out). The ray
     ends at its boundary cell, or as soon as every channel is exactly zero.
+
+    A cell that lies on the light cell's plane across an axis flagged in ``split_axes`` writes
+    to ``spill`` (at ``spill_index``) instead of ``records``: rays that end on different sides
+    of those planes then share no other cell, so CPU threads can cast them at once
+    (``warp_mas.orthants``). With no axis flagged it is the plain deposit (``spill`` is never
+    written).
+
+    ``ray_steps[l, ray_ids[r]]`` receives the number of cells the ray wrote (the work count,
+    without a pass over the blackboard).
     """
     l, r = wp.tid()
     p = light_cells[l]
-    d, s, n, e = bresenham_start(p, ray_ends[ray_ids[r]])
+    home = p
+    ray = ray_ids[r]
+    d, s, n, e = bresenham_start(p, ray_ends[ray])
     t = wp.vec3(1.0, 1.0, 1.0)
+    written = int(0)
     for _step in range(n + 1):
         c = cell_index(p, shape)
         t = wp.cw_mul(t, transmission[c])
-        wp.atomic_add(records, l, c, to_record(t) * sign)
+        written += 1
+        k = spill_index(p, home, split_axes, shape)
+        if k >= 0:
+            wp.atomic_add(spill, l, k, to_record(t) * sign)
+        else:
+            wp.atomic_add(records, l, c, to_record(t) * sign)
         if t[0] == 0.0 and t[1] == 0.0 and t[2] == 0.0:
             break
         p, e = bresenham_step(p, e, d, s, n)
+    ray_steps[l, ray] = written
 
 
 @wp.kernel(enable_backward=False)

@@ -54,6 +54,7 @@ import warp as wp
 from ..device_scene import absorbing_box
 from ..result import Result
 from ..scene import Scene
+from ..threads import check_threads, parallel_launch, resolve_threads
 from .camera import Camera
 from .image import ViewImage
 
@@ -186,9 +187,12 @@ def render_view_kernel(
     sample: int,
     n_samples: int,
     seed: int,
+    row0: int,
     image: wp.array2d(dtype=wp.vec3),
 ):
-    row, col = wp.tid()
+    # launch index (i, col) renders image row row0 + i (CPU threads take slices of the rows)
+    i, col = wp.tid()
+    row = row0 + i
     h = image.shape[0]
     w = image.shape[1]
     jitter = pixel_offset(row, col, w, sample, n_samples, seed)
@@ -431,8 +435,11 @@ class ViewRenderer:
     shading without uploading it again. Arguments as in ``render_view``.
     """
 
-    def __init__(self, scene: Scene, result, *, opaque_threshold: float = 1.0, colors="material", device=None):
+    def __init__(self, scene: Scene, result, *, opaque_threshold: float = 1.0, colors="material", device=None,
+                 threads=None):
         _check_scene(scene)
+        #: CPU threads the render kernel is split over (``warp_mas.threads``).
+        self.threads = resolve_threads(threads)
         shading = _shading_of(scene, result)
         cell_colors = _colors_of(scene, colors)
         self.opaque_threshold = _check_threshold(opaque_threshold)
@@ -468,7 +475,7 @@ class ViewRenderer:
         forward, right, up = camera.basis()
         image.zero_()
         for sample in range(samples):
-            wp.launch(
+            parallel_launch(
                 render_view_kernel,
                 dim=camera.size,
                 inputs=[
@@ -478,10 +485,12 @@ class ViewRenderer:
                     float(np.tan(np.radians(camera.fov_deg) * 0.5)), float(camera.aspect), wp.vec3(*self.light),
                     self.opaque_threshold, wp.vec3(*(ambient * self.level)), albedo, exposure,
                     bg_mode, wp.vec3(*bg_flat), wp.vec3(*SKY_ZENITH), wp.vec3(*SKY_HORIZON), wp.vec3(*SKY_GROUND),
-                    self.colors, sample, samples, JITTER_SEED,
+                    self.colors, sample, samples, JITTER_SEED, 0,
                 ],
                 outputs=[image],
                 device=self.device,
+                threads=self.threads,
+                offset="row0",
             )
         return image
 
@@ -513,6 +522,7 @@ def render_view(
     colors="material",
     samples: int = DEFAULT_SAMPLES,
     device=None,
+    threads: int | None = None,
 ) -> np.ndarray:
     """Render a camera view of a 3D scene lit by its propagated shading.
 
@@ -548,6 +558,9 @@ def render_view(
         (anti-aliasing); 1 is one ray through the pixel centre.
     device : str, optional
         Warp device; default Warp's default device.
+    threads : int, optional
+        CPU threads the render is split over (by image rows); default ``WARP_MAS_THREADS``,
+        else every CPU this process may use. The image is the same for every thread count.
 
     Returns
     -------
@@ -568,6 +581,8 @@ def render_view(
     _check_samples(samples)
     _background(background)
     check_view_memory(camera, device)
-    renderer = ViewRenderer(scene, result, opaque_threshold=opaque_threshold, colors=colors, device=device)
+    check_threads(threads)
+    renderer = ViewRenderer(scene, result, opaque_threshold=opaque_threshold, colors=colors, device=device,
+                            threads=threads)
     return renderer.render(camera, background=background, exposure=exposure, ambient=ambient, albedo=albedo,
                            samples=samples)
