@@ -192,6 +192,21 @@ def test_camera_view_is_bit_identical_for_every_thread_count():
         np.testing.assert_array_equal(images[0], other)
 
 
+def test_interreflection_is_bit_identical_for_every_thread_count():
+    """The reflected light's gathers (faces to faces, faces to cells) are split over threads."""
+    grid = np.zeros((10, 10, 10, 3), np.float32)
+    grid[0] = grid[-1] = grid[:, 0] = grid[:, -1] = grid[:, :, 0] = grid[:, :, -1] = 1.0   # a closed room
+    grid[1:5, 3:6, 3:6] = 1.0                                                              # a block
+    albedo = np.where(grid == 1.0, np.float32(0.6), np.float32(0.0))
+    albedo[:, :, 0] = (0.7, 0.1, 0.1)                                                      # a red wall
+    scene = wm.Scene(grid, [wm.PointLight((7.5, 4.5, 6.5), falloff="inverse_square")], albedo=albedo)
+    results = [wm.propagate(scene, "exact", device=DEVICE, bounces=2, threads=t) for t in THREADS]
+    assert results[0].indirect_shading.any()
+    for other in results[1:]:
+        np.testing.assert_array_equal(results[0].shading, other.shading)
+        np.testing.assert_array_equal(results[0].surface_irradiance, other.surface_irradiance)
+
+
 # --------------------------------------------------------------------------- the thread count
 
 

@@ -161,13 +161,19 @@ def surface_faces(absorption: np.ndarray, albedo: np.ndarray | None = None) -> S
                     albedo=(np.concatenate(albedos).astype(np.float32) * masks), grid=grid)
 
 
-def launch(kernel, dim, inputs, outputs, device):
-    """Every launch of this module goes through here (one place to split the work later).
+def launch(kernel, dim, inputs, outputs, device, *, threads: int | None = 1, offset: str | None = None):
+    """Every launch of this module goes through here.
 
-    Gather kernels take ``first`` (the first receiver) as their last input, so a launch over
-    receivers ``[first, first + n)`` may be split into pieces that write disjoint outputs.
+    The gather kernels take ``first`` (the first receiver) as their last input (``offset``), so
+    a launch over receivers is split over ``threads`` CPU threads (``warp_mas.threads``) into
+    pieces that write disjoint outputs: the same values for every thread count. Launches
+    without an offset (and the adjoints, which add atomically) run on one thread.
     """
-    wp.launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device=device, record_tape=False)
+    from .threads import parallel_launch
+
+    dim = tuple(dim) if isinstance(dim, (tuple, list)) else (int(dim),)
+    parallel_launch(kernel, dim, inputs, outputs, device=device, threads=threads if offset else 1, offset=offset,
+                    record_tape=False)
 
 
 def _medium(dscene: DeviceScene):
@@ -272,7 +278,8 @@ class Transport:
         out = wp.zeros((k, n), dtype=wp.vec3, device=self.device)
         if n:
             launch(ki.faces_to_faces, n, self.medium + [self.emitters(radiance), self.centres, self.normals,
-                                                                   self.masks, self.power, 0], [out], self.device)
+                                                                   self.masks, self.power, 0], [out], self.device,
+                   threads=self.dscene.threads, offset="first")
         return out.numpy()
 
     def to_cells(self, radiance: np.ndarray) -> np.ndarray:
@@ -285,7 +292,7 @@ class Transport:
             dev = wp.zeros((k, n), dtype=wp.vec3, device=self.device)
             launch(ki.faces_to_cells, n, self.medium + [self.emitters(radiance), self.cell_ids,
                                                                    self.cell_masks, self.power, 0], [dev],
-                   self.device)
+                   self.device, threads=self.dscene.threads, offset="first")
             out[:, self.cell_ids_np] = dev.numpy()
         return out
 
