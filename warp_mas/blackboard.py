@@ -1,10 +1,11 @@
 """The blackboard: the shared repository the rays write into (paper, section 3.2).
 
 On the device it is one record per light and cell (``warp_mas.kernels.records``): the sum of
-the transmittances of the rays (or sub-cell samples) recorded there, as fixed-point integers
-(``value * 2**40``), and their count. Fixed point makes the sums independent of the order rays
-arrive in (the same result on every run, on every device) and lets the incremental updater
-take a ray back out exactly.
+the transmittances of the rays (or sub-cell samples) recorded there, and their count. Bresenham
+rays scatter into it, so their sums are fixed-point integers (``value * 2**40``): independent of
+the order rays arrive in (the same result on every run, on every device), and the incremental
+updater can take a ray back out exactly. Exact mode gathers (each entry is written once), so its
+records are float64 (``floating=True``): no floor on deep shadows.
 """
 
 from __future__ import annotations
@@ -12,19 +13,20 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from .kernels.records import vec4l
+from .kernels.records import FIXED_BITS, vec4d, vec4l
 
-FIXED_SCALE = float(2**40)
+FIXED_SCALE = float(2**FIXED_BITS)
 
 
-def zeros_records(shape: tuple[int, int], device) -> wp.array:
+def zeros_records(shape: tuple[int, int], device, floating: bool = False) -> wp.array:
     """A zeroed records array. On the CPU it wraps ``np.zeros`` (calloc: fresh pages are zero
     already, so no pass writes them before the rays do); a 134 MB blackboard then costs 22 ms
     to allocate, zero and touch instead of 80 ms with ``wp.zeros``. The Warp array keeps the
     NumPy buffer alive."""
+    dtype, np_dtype = (vec4d, np.float64) if floating else (vec4l, np.int64)
     if device.is_cpu:
-        return wp.array(np.zeros(tuple(shape) + (4,), np.int64), dtype=vec4l, device=device, copy=False)
-    return wp.zeros(shape, dtype=vec4l, device=device)
+        return wp.array(np.zeros(tuple(shape) + (4,), np_dtype), dtype=dtype, device=device, copy=False)
+    return wp.zeros(shape, dtype=dtype, device=device)
 
 
 class Blackboard:
@@ -36,15 +38,19 @@ class Blackboard:
     grid : tuple of int
         ``(ny, nx)`` or ``(nz, ny, nx)``.
     device : str or warp.context.Device
+    floating : bool, optional
+        float64 records (exact mode) instead of fixed-point int64 ones (Bresenham).
     """
 
-    def __init__(self, n_lights: int, grid: tuple[int, ...], device):
+    def __init__(self, n_lights: int, grid: tuple[int, ...], device, floating: bool = False):
         self.grid = tuple(int(n) for n in grid)
         self.n_lights = int(n_lights)
         self.n_cells = int(np.prod(self.grid))
         self.device = wp.get_device(device)
-        #: ``(n_lights, n_cells)`` records ``(r, g, b, count)``, int64, sums scaled by ``2**40``.
-        self.records = zeros_records((self.n_lights, self.n_cells), self.device)
+        self.floating = bool(floating)
+        #: ``(n_lights, n_cells)`` records ``(r, g, b, count)``: int64 with sums scaled by
+        #: ``2**40``, or float64 (``floating``).
+        self.records = zeros_records((self.n_lights, self.n_cells), self.device, self.floating)
 
     def zero(self):
         self.records.zero_()
@@ -57,8 +63,10 @@ class Blackboard:
     @property
     def transmittance_sum(self) -> np.ndarray:
         """Sum of recorded transmittances, float64, shape ``(n_lights,) + grid + (3,)``."""
-        fixed = self.records.numpy()[..., :3].reshape((self.n_lights,) + self.grid + (3,))
-        return fixed.astype(np.float64) / FIXED_SCALE
+        sums = self.records.numpy()[..., :3].reshape((self.n_lights,) + self.grid + (3,))
+        if self.floating:
+            return sums.astype(np.float64)
+        return sums.astype(np.float64) / FIXED_SCALE
 
     @property
     def ray_count(self) -> np.ndarray:

@@ -133,7 +133,7 @@ class DifferentiablePropagation:
                   record_tape=False)
         box_lo, box_hi = self._absorbing_box(absorption)
         bricks = make_bricks(extinction, ds.shape3, dev) if self.method == "exact" else None
-        blackboard = Blackboard(nl, self.grid, dev)
+        blackboard = Blackboard(nl, self.grid, dev, floating=self.method == "exact")
         if self.method == "bresenham":
             wp.launch(kb.bresenham_deposit, dim=(nl, ds.n_rays),
                       inputs=[transmission, ds.shape_vec, ds.light_cells, ds.ray_ends, ds.all_rays, wp.int64(1)],

@@ -349,7 +349,7 @@ class Propagator:
         self._slice_counts = None  # exact: absorbing cells per z, y and x slice (keeps the box tight)
         self._brick_counts = None  # exact: absorbing cells per brick (the march skips empty ones)
         self._bricks = None
-        self._blackboard = Blackboard(ds.n_lights, ds.grid, ds.device)
+        self._blackboard = Blackboard(ds.n_lights, ds.grid, ds.device, floating=method == "exact")
         cell_centres = ds.light_cells_np.astype(np.float64) + 0.5
         # where the shadow of a change starts: Bresenham rays start at the light cell's centre
         self._origins = cell_centres if method == "bresenham" else ds.light_positions_np.astype(np.float64)
@@ -696,7 +696,7 @@ class Propagator:
         """Total of the blackboard's ray counts (every deposit adds or removes one)."""
         bb = self._blackboard
         if not self.device.is_cuda:  # a view of the host array: NumPy's sum is the fastest here
-            return int(bb.records.numpy()[..., 3].sum(dtype=np.int64))
+            return int(bb.records.numpy()[..., 3].astype(np.int64).sum())
         threads = min(bb.n_cells, 4096)
         per_thread = -(-bb.n_cells // threads)
         block_stride, item_stride = (1, threads) if self.device.is_cuda else (per_thread, 1)

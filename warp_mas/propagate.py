@@ -189,12 +189,12 @@ def propagate_combined(dscene: DeviceScene, method: str, combine: str, samples: 
     total = wp.zeros(dscene.n_cells, dtype=wp.vec3, device=dscene.device)
     part = wp.empty(dscene.n_cells, dtype=wp.vec3, device=dscene.device)
     per_light = wp.empty((batch, dscene.n_cells), dtype=wp.vec3, device=dscene.device)
-    blackboard = Blackboard(batch, dscene.grid, dscene.device)
+    blackboard = Blackboard(batch, dscene.grid, dscene.device, floating=method == "exact")
     work = 0
     for lo in range(0, dscene.n_lights, batch):
         sub = dscene.light_subset(lo, min(lo + batch, dscene.n_lights))
         if sub.n_lights != blackboard.n_lights:
-            blackboard = Blackboard(sub.n_lights, dscene.grid, dscene.device)
+            blackboard = Blackboard(sub.n_lights, dscene.grid, dscene.device, floating=method == "exact")
             per_light = per_light[: sub.n_lights]
         else:
             blackboard.zero()
@@ -258,7 +258,7 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
         result.stats = {"seconds": time.perf_counter() - start, "work": work, "full": True,
                         "device": str(dscene.device)}
         return result
-    blackboard = Blackboard(dscene.n_lights, dscene.grid, dscene.device)
+    blackboard = Blackboard(dscene.n_lights, dscene.grid, dscene.device, floating=method == "exact")
     cast(dscene, blackboard, method, samples, progress)
     per_light, shading = shade(dscene, blackboard, combine)
     result = make_result(dscene, blackboard, per_light, shading, scene=scene, method=method, combine=combine,

@@ -30,11 +30,14 @@ boundary crossing ``s_b = (v - p_i) / d_i`` (``d = q - p``); with ``u = d/|d|``,
 ``dtau/dp = -u tau/|d| + |d| sum_b (sigma_before_b - sigma_after_b) (s_b - 1)/d_{i_b} e_{i_b}``.
 """
 
+from typing import Any
+
 import warp as wp
 
 from .bresenham import bresenham_start, bresenham_step, cell_index
-from .records import mean_transmittance, record_count, record_sum, vec4l
-from .exact import axis_step, cell_in_box, cell_of, clip_with_axes, optical_depth, sample_point
+from .records import mean_transmittance, record_count, record_sum, vec4d
+from .exact import cell_of, optical_depth, sample_point
+from .walk import piece_end, walk_axis, walk_begin, walk_cross, walk_misses
 from .shading import MIN_DISTANCE, falloff_factor
 
 #: Extinction that stands for an opaque cell (``warp_mas.device_scene.OPAQUE_EXTINCTION``).
@@ -149,7 +152,7 @@ def falloff_gradient(code: int, p: wp.vec3d, q: wp.vec3d) -> wp.vec3d:
 
 @wp.kernel(enable_backward=False)
 def shade_adjoint(
-    records: wp.array2d(dtype=vec4l),
+    records: wp.array2d(dtype=Any),
     shape: wp.vec3i,
     light_positions: wp.array(dtype=wp.vec3d),
     light_radiance: wp.array(dtype=wp.vec3),
@@ -297,8 +300,9 @@ def scatter_segment(
     want_position: int,
     sigma_grad: wp.array(dtype=wp.vec3),
 ) -> wp.vec3:
-    """Walk the segment ``p -> q`` inside ``[box_lo, box_hi)`` as ``exact.optical_depth`` does,
-    add ``w * l_k`` (``w = dL/dtau``) to ``sigma_grad`` of every cell crossed, and return
+    """Walk the segment ``p -> q`` inside ``[box_lo, box_hi)`` with the walk of
+    ``exact.optical_depth`` (``walk.walk_begin`` / ``walk_cross``), add ``w * l_k``
+    (``w = dL/dtau``) to ``sigma_grad`` of every cell crossed with ``l_k > 0``, and return
     ``dL/dp = w . dtau/dp`` (when ``want_position``; zero otherwise)."""
     zero = wp.vec3(0.0)
     if box_hi[0] <= box_lo[0] or box_hi[1] <= box_lo[1] or box_hi[2] <= box_lo[2]:
@@ -307,80 +311,40 @@ def scatter_segment(
     length = wp.length(d)
     if length == 0.0:
         return zero
-    span, ax_in, ax_out = clip_with_axes(p, d, wp.vec3(float(box_lo[0]), float(box_lo[1]), float(box_lo[2])),
-                                         wp.vec3(float(box_hi[0]), float(box_hi[1]), float(box_hi[2])))
-    if span[0] >= span[1]:
+    walk = walk_begin(p, d, 1.0, box_lo, box_hi)
+    if walk_misses(walk):
         return zero
-    start = cell_in_box(p + d * span[0], box_lo, box_hi)
-    end = cell_in_box(p + d * span[1], box_lo, box_hi)
-    c0 = start[0]
-    c1 = start[1]
-    c2 = start[2]
-    s0, tm0, td0 = axis_step(p[0], d[0], c0)
-    s1, tm1, td1 = axis_step(p[1], d[1], c1)
-    s2, tm2, td2 = axis_step(p[2], d[2], c2)
-    # crossings left per axis: an axis that has made all of its crossings never moves again
-    k0 = wp.abs(end[0] - c0)
-    k1 = wp.abs(end[1] - c1)
-    k2 = wp.abs(end[2] - c2)
-    if k0 == 0:
-        tm0 = 1.0e30
-    if k1 == 0:
-        tm1 = 1.0e30
-    if k2 == 0:
-        tm2 = 1.0e30
     stride0 = shape[1] * shape[2]
     stride1 = shape[2]
-    idx = c0 * stride0 + c1 * stride1 + c2
-    n = k0 + k1 + k2
-    t = span[0]
-    cur = sigma[idx]
+    c = walk.cell
+    cur = sigma[c[0] * stride0 + c[1] * stride1 + c[2]]
     tau = wp.vec3(0.0)
     acc = wp.vec3(0.0)  # sum over crossings of (w . delta sigma) (s_b - 1) / d_i  e_i
-    if want_position != 0 and ax_in >= 0:
-        acc[ax_in] = acc[ax_in] + wp.dot(w, -cur) * (span[0] - 1.0) / d[ax_in]
-    for _i in range(n):
-        ax = int(2)
-        tc = tm2
-        if tm0 < tm1 and tm0 < tm2:
-            ax = 0
-            tc = tm0
-        elif tm1 < tm2:
-            ax = 1
-            tc = tm1
-        seg = wp.max(tc - t, 0.0) * length
-        wp.atomic_add(sigma_grad, idx, w * seg)
-        tau += cur * seg
-        t = tc
-        if ax == 0:
-            idx += s0 * stride0
-            tm0 += td0
-            k0 -= 1
-            if k0 == 0:
-                tm0 = 1.0e30
-        elif ax == 1:
-            idx += s1 * stride1
-            tm1 += td1
-            k1 -= 1
-            if k1 == 0:
-                tm1 = 1.0e30
+    if want_position != 0 and walk.entry_axis >= 0:
+        acc[walk.entry_axis] = acc[walk.entry_axis] + wp.dot(w, -cur) * (walk.t - 1.0) / d[walk.entry_axis]
+    going = int(1)
+    while going != 0:
+        c = walk.cell
+        idx = c[0] * stride0 + c[1] * stride1 + c[2]
+        axis = walk_axis(walk)
+        tc = piece_end(walk, axis)
+        seg = (tc - walk.t) * length
+        if seg > 0.0:
+            wp.atomic_add(sigma_grad, idx, w * seg)
+            tau += cur * seg
+        if axis < 0:
+            going = 0
         else:
-            idx += s2
-            tm2 += td2
-            k2 -= 1
-            if k2 == 0:
-                tm2 = 1.0e30
-        nxt = sigma[idx]
-        if want_position != 0:
-            acc[ax] = acc[ax] + wp.dot(w, cur - nxt) * (tc - 1.0) / d[ax]
-        cur = nxt
-    seg = wp.max(span[1] - t, 0.0) * length
-    wp.atomic_add(sigma_grad, idx, w * seg)
+            walk = walk_cross(walk, axis)
+            c = walk.cell
+            nxt = sigma[c[0] * stride0 + c[1] * stride1 + c[2]]
+            if want_position != 0:
+                acc[axis] = acc[axis] + wp.dot(w, cur - nxt) * (tc - 1.0) / d[axis]
+            cur = nxt
     if want_position == 0:
         return zero
-    tau += cur * seg
-    if ax_out >= 0:
-        acc[ax_out] = acc[ax_out] + wp.dot(w, cur) * (span[1] - 1.0) / d[ax_out]
+    if walk.exit_axis >= 0:
+        acc[walk.exit_axis] = acc[walk.exit_axis] + wp.dot(w, cur) * (walk.t_end - 1.0) / d[walk.exit_axis]
     return d * (-wp.dot(w, tau) / (length * length)) + acc * length
 
 
@@ -397,7 +361,7 @@ def exact_adjoint(
     cell_ids: wp.array(dtype=wp.int32),
     samples: int,
     jitter: wp.vec3,
-    records: wp.array2d(dtype=vec4l),
+    records: wp.array2d(dtype=vec4d),
     value_grad: wp.array2d(dtype=wp.vec3),
     want_position: int,
     sigma_grad: wp.array(dtype=wp.vec3),

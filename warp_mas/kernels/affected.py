@@ -26,6 +26,8 @@ Why the tests are conservative:
   re-shade.
 """
 
+from typing import Any
+
 import warp as wp
 
 from .bresenham import bresenham_start, bresenham_step, cell_index
@@ -246,7 +248,7 @@ def fill_uint8(ids: wp.array(dtype=wp.int32), value: wp.uint8, out: wp.array(dty
 
 
 @wp.kernel(enable_backward=False)
-def sum_counts(records: wp.array2d(dtype=vec4l), per_thread: int, block_stride: int, item_stride: int,
+def sum_counts(records: wp.array2d(dtype=Any), per_thread: int, block_stride: int, item_stride: int,
                total: wp.array(dtype=wp.int64)):
     """``total[0] +=`` the sum of the records' counts. Thread ``(l, t)`` sums ``per_thread`` entries of row ``l``,
     ``t * block_stride + i * item_stride``: contiguous blocks on the CPU (``item_stride = 1``),
@@ -257,13 +259,13 @@ def sum_counts(records: wp.array2d(dtype=vec4l), per_thread: int, block_stride: 
     for i in range(per_thread):
         c = t * block_stride + i * item_stride
         if c < n:
-            s += records[l, c][3]
+            s += wp.int64(records[l, c][3])
     wp.atomic_add(total, 0, s)
 
 
 @wp.kernel(enable_backward=False)
 def shade_window(
-    records: wp.array2d(dtype=vec4l),
+    records: wp.array2d(dtype=Any),
     shape: wp.vec3i,
     window_lo: wp.vec3i,
     window_shape: wp.vec3i,

@@ -14,7 +14,9 @@ A 2D grid runs as ``(1, ny, nx)`` with every point at ``z = 0.5``: no segment mo
 import numpy as np
 import warp as wp
 
-from .records import to_record, vec4l
+from .records import float_record, vec4d
+from .walk import (cell_in_box, clip_segment, piece_end, walk_axis, walk_begin, walk_cross, walk_done, walk_jump,
+                   walk_misses)
 
 #: Golden-ratio based R2 sequence constants (Roberts 2018) for stratified sub-cell samples.
 R2_A1 = wp.constant(0.7548776662466927)
@@ -34,58 +36,17 @@ BRICK_SIZE = 16
 BRICK_SHIFT = wp.constant(4)
 BRICK = wp.constant(BRICK_SIZE)
 
-#: The crossing "time" of an axis that has no crossing left.
-NEVER = wp.constant(1.0e30)
-
-
-@wp.func
-def axis_step(p: float, d: float, cell: int):
-    """Per axis: (step, t of the first boundary crossing, t between crossings)."""
-    if d > 0.0:
-        return 1, (float(cell + 1) - p) / d, 1.0 / d
-    if d < 0.0:
-        return -1, (float(cell) - p) / d, -1.0 / d
-    return 0, 1.0e30, 1.0e30
-
-
 @wp.func
 def clip_with_axes(p: wp.vec3, d: wp.vec3, lo: wp.vec3, hi: wp.vec3):
-    """The part ``[t0, t1]`` of ``p + t d``, ``t`` in [0, 1], inside the box ``[lo, hi]``
-    (``t0 > t1`` when the segment misses it), and the axis of the entry and of the exit face
-    (-1 where the segment starts / ends inside the box)."""
-    t0 = float(0.0)
-    t1 = float(1.0)
-    ax0 = int(-1)
-    ax1 = int(-1)
-    for i in range(3):
-        if d[i] != 0.0:
-            a = (lo[i] - p[i]) / d[i]
-            b = (hi[i] - p[i]) / d[i]
-            near = wp.min(a, b)
-            far = wp.max(a, b)
-            if near > t0:
-                t0 = near
-                ax0 = i
-            if far < t1:
-                t1 = far
-                ax1 = i
-        elif p[i] < lo[i] or p[i] > hi[i]:
-            t0 = 2.0
-    return wp.vec2(t0, t1), ax0, ax1
+    """``walk.clip_segment`` of the segment ``t`` in ``[0, 1]``."""
+    return clip_segment(p, d, 1.0, lo, hi)
 
 
 @wp.func
 def clip_to_box(p: wp.vec3, d: wp.vec3, lo: wp.vec3, hi: wp.vec3) -> wp.vec2:
     """``clip_with_axes`` without the axes."""
-    span, _entry, _exit = clip_with_axes(p, d, lo, hi)
+    span, _entry, _exit = clip_segment(p, d, 1.0, lo, hi)
     return span
-
-
-@wp.func
-def cell_in_box(x: wp.vec3, lo: wp.vec3i, hi: wp.vec3i) -> wp.vec3i:
-    """The cell holding point ``x``, clamped to the cells ``[lo, hi)``."""
-    return wp.vec3i(wp.clamp(int(wp.floor(x[0])), lo[0], hi[0] - 1), wp.clamp(int(wp.floor(x[1])), lo[1], hi[1] - 1),
-                    wp.clamp(int(wp.floor(x[2])), lo[2], hi[2] - 1))
 
 
 @wp.func
@@ -101,17 +62,6 @@ def brick_room(c: int, s: int, n: int, left: int) -> int:
 
 
 @wp.func
-def crossings_before(tm: float, rate: float, t_exit: float, room: int) -> int:
-    """How many of the crossings ``tm, tm + 1/rate, ...`` come before ``t_exit``, at most
-    ``room`` (``rate`` is the crossings per unit of the segment parameter, ``|d_i|``)."""
-    if room == 0 or tm >= t_exit:
-        return 0
-    if t_exit >= NEVER:
-        return room
-    return int(wp.min(wp.ceil((t_exit - tm) * rate), float(room)))
-
-
-@wp.func
 def optical_depth(
     sigma: wp.array(dtype=wp.vec3),
     shape: wp.vec3i,
@@ -124,112 +74,50 @@ def optical_depth(
     """Integral of the extinction along the straight segment from ``p`` to ``q``.
 
     Only the part of the segment inside ``[box_lo, box_hi)`` (the cells that hold any
-    absorption) is walked: outside it the extinction is zero. Inside, a brick of ``BRICK**3``
-    cells with no absorption (``bricks[b] == 0``, see ``device_scene.brick_occupancy``) is
-    crossed in one jump. Each axis steps exactly the number of cell boundaries between the
-    first and last cell, so the walk cannot leave the box, and a jump never leaves its brick.
-    The march carries only index state and the additive ``tau``; nothing multiplies across
-    iterations.
+    absorption) is walked (``walk.walk_begin``): outside it the extinction is zero. Inside, a
+    brick of ``BRICK**3`` cells with no absorption (``bricks[b] == 0``, see
+    ``device_scene.brick_occupancy``) is crossed in one jump (``walk.walk_jump``). A piece of
+    length 0 (the segment touches a cell at an edge or corner) adds nothing. The march carries
+    only the walk and the additive ``tau``; nothing multiplies across iterations.
     """
     tau = wp.vec3(0.0)
     if box_hi[0] <= box_lo[0] or box_hi[1] <= box_lo[1] or box_hi[2] <= box_lo[2]:
         return tau
     d = q - p
-    span = clip_to_box(p, d, wp.vec3(float(box_lo[0]), float(box_lo[1]), float(box_lo[2])),
-                       wp.vec3(float(box_hi[0]), float(box_hi[1]), float(box_hi[2])))
-    if span[0] >= span[1]:
+    w = walk_begin(p, d, 1.0, box_lo, box_hi)
+    if walk_misses(w):
         return tau
-    start = cell_in_box(p + d * span[0], box_lo, box_hi)
-    end = cell_in_box(p + d * span[1], box_lo, box_hi)
-    c0 = start[0]
-    c1 = start[1]
-    c2 = start[2]
-    s0, tm0, td0 = axis_step(p[0], d[0], c0)
-    s1, tm1, td1 = axis_step(p[1], d[1], c1)
-    s2, tm2, td2 = axis_step(p[2], d[2], c2)
     stride0 = shape[1] * shape[2]
     stride1 = shape[2]
     nb1 = (shape[1] + BRICK - 1) >> BRICK_SHIFT
     nb2 = (shape[2] + BRICK - 1) >> BRICK_SHIFT
-    # crossings left per axis; an axis with none left never moves again, so rounding at a
-    # corner cannot walk the segment out of [start cell, end cell]
-    r0 = wp.abs(end[0] - c0)
-    r1 = wp.abs(end[1] - c1)
-    r2 = wp.abs(end[2] - c2)
-    if r0 == 0:
-        tm0 = NEVER
-    if r1 == 0:
-        tm1 = NEVER
-    if r2 == 0:
-        tm2 = NEVER
-    t = span[0]
     # past this optical depth (in units of the segment parameter) exp(-tau) is 0 in float32
     # in every channel, so the rest of the walk cannot change the result
     opaque = DARK_DEPTH / wp.length(d)
-    while r0 + r1 + r2 > 0:
+    going = int(1)
+    while going != 0:
         if tau[0] > opaque and tau[1] > opaque and tau[2] > opaque:
             return wp.vec3(OPAQUE_DEPTH)
-        if bricks[((c0 >> BRICK_SHIFT) * nb1 + (c1 >> BRICK_SHIFT)) * nb2 + (c2 >> BRICK_SHIFT)] == wp.uint8(0):
-            # an empty brick: take every crossing that stays inside it at once (they add 0)
-            m0 = brick_room(c0, s0, shape[0], r0)
-            m1 = brick_room(c1, s1, shape[1], r1)
-            m2 = brick_room(c2, s2, shape[2], r2)
-            x0 = NEVER
-            if r0 > m0:
-                x0 = tm0 + float(m0) * td0
-            x1 = NEVER
-            if r1 > m1:
-                x1 = tm1 + float(m1) * td1
-            x2 = NEVER
-            if r2 > m2:
-                x2 = tm2 + float(m2) * td2
-            t_exit = wp.min(wp.min(x0, x1), x2)
-            k0 = crossings_before(tm0, wp.abs(d[0]), t_exit, m0)
-            k1 = crossings_before(tm1, wp.abs(d[1]), t_exit, m1)
-            k2 = crossings_before(tm2, wp.abs(d[2]), t_exit, m2)
-            if k0 + k1 + k2 > 0:
-                c0 += s0 * k0
-                c1 += s1 * k1
-                c2 += s2 * k2
-                r0 -= k0
-                r1 -= k1
-                r2 -= k2
-                tm0 += float(k0) * td0
-                tm1 += float(k1) * td1
-                tm2 += float(k2) * td2
-                if r0 == 0:
-                    tm0 = NEVER
-                if r1 == 0:
-                    tm1 = NEVER
-                if r2 == 0:
-                    tm2 = NEVER
-                continue
-        idx = c0 * stride0 + c1 * stride1 + c2
-        if tm0 < tm1 and tm0 < tm2:
-            tau += sigma[idx] * wp.max(tm0 - t, 0.0)
-            t = tm0
-            c0 += s0
-            r0 -= 1
-            tm0 += td0
-            if r0 == 0:
-                tm0 = NEVER
-        elif tm1 < tm2:
-            tau += sigma[idx] * wp.max(tm1 - t, 0.0)
-            t = tm1
-            c1 += s1
-            r1 -= 1
-            tm1 += td1
-            if r1 == 0:
-                tm1 = NEVER
+        c = w.cell
+        if walk_done(w) == False:
+            if bricks[((c[0] >> BRICK_SHIFT) * nb1 + (c[1] >> BRICK_SHIFT)) * nb2 + (c[2] >> BRICK_SHIFT)] == wp.uint8(0):
+                # an empty brick: take every crossing that stays inside it at once (they add 0)
+                room = wp.vec3i(brick_room(c[0], w.step[0], shape[0], w.left[0]),
+                                brick_room(c[1], w.step[1], shape[1], w.left[1]),
+                                brick_room(c[2], w.step[2], shape[2], w.left[2]))
+                if room[0] + room[1] + room[2] > 0:
+                    jumped = walk_jump(w, room)
+                    if jumped.left[0] + jumped.left[1] + jumped.left[2] < w.left[0] + w.left[1] + w.left[2]:
+                        w = jumped
+                        continue
+        axis = walk_axis(w)
+        piece = piece_end(w, axis) - w.t
+        if piece > 0.0:
+            tau += sigma[c[0] * stride0 + c[1] * stride1 + c[2]] * piece
+        if axis < 0:
+            going = 0
         else:
-            tau += sigma[idx] * wp.max(tm2 - t, 0.0)
-            t = tm2
-            c2 += s2
-            r2 -= 1
-            tm2 += td2
-            if r2 == 0:
-                tm2 = NEVER
-    tau += sigma[c0 * stride0 + c1 * stride1 + c2] * wp.max(span[1] - t, 0.0)
+            w = walk_cross(w, axis)
     return tau * wp.length(d)
 
 
@@ -291,18 +179,19 @@ def exact_gather(
     cell_ids: wp.array(dtype=wp.int32),
     samples: int,
     jitter: wp.vec3,
-    records: wp.array2d(dtype=vec4l),
+    records: wp.array2d(dtype=vec4d),
 ):
     """For launch index ``(l, k)``: the transmittance from light ``l`` to cell ``cell_ids[k]``,
-    summed over its sub-cell samples, stored (not added) in the blackboard."""
+    summed over its sub-cell samples, stored (not added) in the blackboard. Each entry is written
+    once, so it is kept in floating point (``records.float_record``): no floor on deep shadows."""
     l, k = wp.tid()
     c = cell_ids[k]
     cell = cell_of(c, shape)
     p = light_positions[l]
-    total = vec4l(wp.int64(0))
+    total = vec4d(wp.float64(0.0))
     for j in range(samples):
         tau = optical_depth(sigma, shape, box_lo, box_hi, bricks, p, sample_point(cell, c, j, samples, jitter))
-        total += to_record(wp.vec3(wp.exp(-tau[0]), wp.exp(-tau[1]), wp.exp(-tau[2])))
+        total += float_record(wp.vec3(wp.exp(-tau[0]), wp.exp(-tau[1]), wp.exp(-tau[2])))
     records[l, c] = total
 
 

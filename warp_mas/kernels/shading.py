@@ -6,6 +6,8 @@ times the light's ``intensity * color`` and distance falloff; then the lights ar
 sums, so the result does not depend on the order rays were deposited in.
 """
 
+from typing import Any
+
 import warp as wp
 
 from .records import mean_transmittance, vec4l
@@ -34,7 +36,7 @@ def falloff_factor(code: int, p: wp.vec3d, q: wp.vec3d) -> wp.float64:
 
 @wp.func
 def shade_cell(
-    records: wp.array2d(dtype=vec4l),
+    records: wp.array2d(dtype=Any),
     shape: wp.vec3i,
     z: int,
     y: int,
@@ -62,7 +64,7 @@ def shade_cell(
 
 @wp.kernel(enable_backward=False)
 def shade(
-    records: wp.array2d(dtype=vec4l),
+    records: wp.array2d(dtype=Any),
     shape: wp.vec3i,
     light_positions: wp.array(dtype=wp.vec3d),
     light_radiance: wp.array(dtype=wp.vec3),

@@ -1,8 +1,9 @@
 """Camera views of 3D scenes: a ray-marching kernel over the absorption grid and its shading.
 
 One thread per pixel. The camera ray is clipped to the box of cells that absorb anything, then
-walked cell by cell with an exact Amanatides-Woo DDA, so every cell gets the exact length ``l``
-of the ray inside it. Per cell, by its absorption ``a`` (RGB, per cell length):
+walked cell by cell with the exact march's walk (``warp_mas.kernels.walk``), so every cell gets
+the exact length ``l`` of the ray inside it; a cell the ray only touches at an edge or a corner
+(``l = 0``) neither absorbs nor stops it. Per cell, by its absorption ``a`` (RGB, per cell length):
 
 * empty (``a == 0`` in every channel): transparent, skipped;
 * a *surface* (``min(a) >= opaque_threshold``, default 1: exactly the convention's opaque
@@ -41,6 +42,7 @@ import numpy as np
 import warp as wp
 
 from ..device_scene import absorbing_box
+from ..kernels.walk import piece_end, walk_axis, walk_begin, walk_cross, walk_misses
 from ..result import Result
 from ..scene import Scene
 from .camera import Camera
@@ -74,38 +76,6 @@ def background_color(d: wp.vec3, mode: int, flat: wp.vec3, up: wp.vec3, zenith: 
     if s >= 0.0:
         return wp.lerp(horizon, zenith, s)
     return wp.lerp(horizon, ground, wp.min(-3.0 * s, 1.0))
-
-
-@wp.func
-def ray_box(o: wp.vec3, d: wp.vec3, lo: wp.vec3, hi: wp.vec3) -> wp.vec3:
-    """Part ``[t0, t1]`` of the ray ``o + t d``, ``t >= 0``, inside the box ``[lo, hi]``, and the
-    axis through whose face it enters (``-1`` when ``o`` is inside): ``(t0, t1, axis)``;
-    ``t0 > t1`` when the ray misses."""
-    t0 = float(0.0)
-    t1 = float(BIG)
-    axis = float(-1.0)
-    for i in range(3):
-        if d[i] != 0.0:
-            a = (lo[i] - o[i]) / d[i]
-            b = (hi[i] - o[i]) / d[i]
-            near = wp.min(a, b)
-            if near > t0:
-                t0 = near
-                axis = float(i)
-            t1 = wp.min(t1, wp.max(a, b))
-        elif o[i] < lo[i] or o[i] > hi[i]:
-            t0 = 2.0 * BIG
-    return wp.vec3(t0, t1, axis)
-
-
-@wp.func
-def axis_setup(p: float, d: float, cell: int, t: float) -> wp.vec3:
-    """Per axis of the DDA: ``(step, t of the next boundary crossing, t between crossings)``."""
-    if d > 0.0:
-        return wp.vec3(1.0, t + (float(cell + 1) - p) / d, 1.0 / d)
-    if d < 0.0:
-        return wp.vec3(-1.0, t + (float(cell) - p) / d, -1.0 / d)
-    return wp.vec3(0.0, BIG, BIG)
 
 
 @wp.func
@@ -164,46 +134,35 @@ def render_view_kernel(
     shape = wp.vec3i(absorption.shape[0], absorption.shape[1], absorption.shape[2])
 
     if box_hi[0] > box_lo[0] and box_hi[1] > box_lo[1] and box_hi[2] > box_lo[2]:
-        lo = wp.vec3(float(box_lo[0]), float(box_lo[1]), float(box_lo[2]))
-        hi = wp.vec3(float(box_hi[0]), float(box_hi[1]), float(box_hi[2]))
-        span = ray_box(eye, d, lo, hi)
-        t = span[0]
-        t_exit = span[1]
-        if t < t_exit:
-            hit_axis = int(span[2])
-            p = eye + d * t
-            c0 = wp.clamp(int(wp.floor(p[0])), box_lo[0], box_hi[0] - 1)
-            c1 = wp.clamp(int(wp.floor(p[1])), box_lo[1], box_hi[1] - 1)
-            c2 = wp.clamp(int(wp.floor(p[2])), box_lo[2], box_hi[2] - 1)
-            s0 = axis_setup(p[0], d[0], c0, t)
-            s1 = axis_setup(p[1], d[1], c1, t)
-            s2 = axis_setup(p[2], d[2], c2, t)
-            step0 = int(s0[0])
-            step1 = int(s1[0])
-            step2 = int(s2[0])
-            tm0 = s0[1]
-            tm1 = s1[1]
-            tm2 = s2[1]
-            n_steps = (box_hi[0] - box_lo[0]) + (box_hi[1] - box_lo[1]) + (box_hi[2] - box_lo[2])
-            for _it in range(n_steps):
-                t_next = wp.min(wp.min(tm0, tm1), wp.min(tm2, t_exit))
+        walk = walk_begin(eye, d, BIG, box_lo, box_hi)
+        if not walk_misses(walk):
+            hit_axis = walk.entry_axis
+            going = int(1)
+            while going != 0:
+                c0 = walk.cell[0]
+                c1 = walk.cell[1]
+                c2 = walk.cell[2]
+                axis = walk_axis(walk)
+                t = walk.t
+                seg = piece_end(walk, axis) - t
                 a = absorption[c0, c1, c2]
-                if wp.max(wp.max(a[0], a[1]), a[2]) > 0.0:
+                # a piece of length 0 (the ray touches the cell at an edge or corner) adds nothing
+                if seg > 0.0 and wp.max(wp.max(a[0], a[1]), a[2]) > 0.0:
                     if wp.min(wp.min(a[0], a[1]), a[2]) >= opaque_threshold:
                         # Surface: the light arriving at the hit face, times a diffuse term.
                         n = -d
                         f0 = c0
                         f1 = c1
                         f2 = c2
+                        if hit_axis >= 0:
+                            n = wp.vec3(0.0)
+                            n[hit_axis] = -float(walk.step[hit_axis])
                         if hit_axis == 0:
-                            n = wp.vec3(-float(step0), 0.0, 0.0)
-                            f0 = c0 - step0
+                            f0 = c0 - walk.step[0]
                         elif hit_axis == 1:
-                            n = wp.vec3(0.0, -float(step1), 0.0)
-                            f1 = c1 - step1
+                            f1 = c1 - walk.step[1]
                         elif hit_axis == 2:
-                            n = wp.vec3(0.0, 0.0, -float(step2))
-                            f2 = c2 - step2
+                            f2 = c2 - walk.step[2]
                         s = shading[c0, c1, c2]
                         if inside(f0, f1, f2, shape):
                             s = shading[f0, f1, f2]
@@ -216,7 +175,6 @@ def render_view_kernel(
                         trans = wp.vec3(0.0)
                         break
                     # Semi-opaque medium: exact emission-absorption over the segment.
-                    seg = wp.max(t_next - t, 0.0)
                     sg = wp.vec3(extinction(a[0]), extinction(a[1]), extinction(a[2]))
                     sigma_s = albedo * wp.min(wp.min(sg[0], sg[1]), sg[2])
                     t_seg = wp.vec3(wp.exp(-sg[0] * seg), wp.exp(-sg[1] * seg), wp.exp(-sg[2] * seg))
@@ -227,25 +185,12 @@ def render_view_kernel(
                     trans = wp.cw_mul(trans, t_seg)
                     if wp.max(wp.max(trans[0], trans[1]), trans[2]) < MIN_TRANSMITTANCE:
                         break
-                if t_next >= t_exit:
-                    break
-                # Step into the next cell across the nearest boundary.
-                t = t_next
-                if tm0 <= tm1 and tm0 <= tm2:
-                    c0 += step0
-                    tm0 += s0[2]
-                    hit_axis = 0
-                elif tm1 <= tm2:
-                    c1 += step1
-                    tm1 += s1[2]
-                    hit_axis = 1
+                if axis < 0:
+                    going = 0
                 else:
-                    c2 += step2
-                    tm2 += s2[2]
-                    hit_axis = 2
-                if c0 < box_lo[0] or c0 >= box_hi[0] or c1 < box_lo[1] or c1 >= box_hi[1] or c2 < box_lo[2] \
-                        or c2 >= box_hi[2]:
-                    break
+                    # Step into the next cell across the nearest boundary.
+                    walk = walk_cross(walk, axis)
+                    hit_axis = axis
 
     image[row, col] = radiance * exposure + wp.cw_mul(trans, bg)
 
