@@ -15,6 +15,7 @@ import warp as wp
 
 from .blackboard import Blackboard
 from .device_scene import DeviceScene
+from .limits import check_record_limits, check_shading_range
 from .kernels import bresenham as kb
 from .kernels import exact as ke
 from .kernels import shading as ks
@@ -42,6 +43,8 @@ def resolve_settings(scene: Scene, method=None, combine=None, samples=None) -> t
         raise ValueError(f"samples must be >= 1, got {samples!r}")
     if method == "bresenham" and samples != 1:
         raise ValueError(f"samples applies to method='exact' only; got samples={samples!r} with method='bresenham'")
+    check_record_limits(scene.shape, method, int(samples))
+    check_shading_range(scene.lights, combine)
     return method, combine, int(samples)
 
 

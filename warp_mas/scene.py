@@ -75,6 +75,13 @@ class PointLight:
         if not math.isfinite(intensity) or intensity < 0.0:
             raise ValueError(f"PointLight.intensity must be finite and >= 0, got {self.intensity!r}")
         object.__setattr__(self, "intensity", intensity)
+        with np.errstate(over="ignore"):
+            as_float32 = np.float32(intensity), np.asarray(color, np.float32)
+            radiance = as_float32[0] * as_float32[1]
+        if not (np.isfinite(as_float32[0]) and np.all(np.isfinite(as_float32[1])) and np.all(np.isfinite(radiance))):
+            raise ValueError(f"PointLight intensity * color must be finite in float32 (the kernels' precision, "
+                             f"at most {float(np.finfo(np.float32).max):.4g}), got intensity={self.intensity!r}, "
+                             f"color={self.color!r}")
         if self.falloff not in FALLOFFS:
             raise ValueError(f"PointLight.falloff must be one of {FALLOFFS}, got {self.falloff!r}")
 
