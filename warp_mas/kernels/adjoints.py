@@ -37,7 +37,7 @@ import warp as wp
 from .bresenham import bresenham_start, bresenham_step, cell_index
 from .records import mean_transmittance, record_count, record_sum, vec4d
 from .exact import cell_of, optical_depth, sample_point
-from .walk import piece_end, walk_axis, walk_begin, walk_cross, walk_misses
+from .walk import step_axis, step_cross, step_end, walk_begin, walk_misses
 from .shading import MIN_DISTANCE, falloff_factor
 
 #: Extinction that stands for an opaque cell (``warp_mas.device_scene.OPAQUE_EXTINCTION``).
@@ -301,7 +301,7 @@ def scatter_segment(
     sigma_grad: wp.array(dtype=wp.vec3),
 ) -> wp.vec3:
     """Walk the segment ``p -> q`` inside ``[box_lo, box_hi)`` with the walk of
-    ``exact.optical_depth`` (``walk.walk_begin`` / ``walk_cross``), add ``w * l_k``
+    ``exact.optical_depth`` (``walk.walk_begin`` / ``step_cross``), add ``w * l_k``
     (``w = dL/dtau``) to ``sigma_grad`` of every cell crossed with ``l_k > 0``, and return
     ``dL/dp = w . dtau/dp`` (when ``want_position``; zero otherwise)."""
     zero = wp.vec3(0.0)
@@ -316,31 +316,33 @@ def scatter_segment(
         return zero
     stride0 = shape[1] * shape[2]
     stride1 = shape[2]
-    c = walk.cell
-    cur = sigma[c[0] * stride0 + c[1] * stride1 + c[2]]
+    cell = walk.cell
+    left = walk.left
+    nxt = walk.next
+    t = walk.t
+    cur = sigma[cell[0] * stride0 + cell[1] * stride1 + cell[2]]
     tau = wp.vec3(0.0)
     acc = wp.vec3(0.0)  # sum over crossings of (w . delta sigma) (s_b - 1) / d_i  e_i
     if want_position != 0 and walk.entry_axis >= 0:
         acc[walk.entry_axis] = acc[walk.entry_axis] + wp.dot(w, -cur) * (walk.t - 1.0) / d[walk.entry_axis]
     going = int(1)
     while going != 0:
-        c = walk.cell
-        idx = c[0] * stride0 + c[1] * stride1 + c[2]
-        axis = walk_axis(walk)
-        tc = piece_end(walk, axis)
-        seg = (tc - walk.t) * length
+        idx = cell[0] * stride0 + cell[1] * stride1 + cell[2]
+        axis = step_axis(left, nxt)
+        tc = step_end(nxt, axis, t, walk.t_end)
+        seg = (tc - t) * length
         if seg > 0.0:
             wp.atomic_add(sigma_grad, idx, w * seg)
             tau += cur * seg
+        t = tc
         if axis < 0:
             going = 0
         else:
-            walk = walk_cross(walk, axis)
-            c = walk.cell
-            nxt = sigma[c[0] * stride0 + c[1] * stride1 + c[2]]
+            cell, left, nxt = step_cross(p, d, walk.step, cell, left, nxt, axis)
+            nxt_sigma = sigma[cell[0] * stride0 + cell[1] * stride1 + cell[2]]
             if want_position != 0:
-                acc[axis] = acc[axis] + wp.dot(w, cur - nxt) * (tc - 1.0) / d[axis]
-            cur = nxt
+                acc[axis] = acc[axis] + wp.dot(w, cur - nxt_sigma) * (tc - 1.0) / d[axis]
+            cur = nxt_sigma
     if want_position == 0:
         return zero
     if walk.exit_axis >= 0:

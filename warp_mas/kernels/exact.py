@@ -15,8 +15,7 @@ import numpy as np
 import warp as wp
 
 from .records import float_record, vec4d
-from .walk import (cell_in_box, clip_segment, piece_end, walk_axis, walk_begin, walk_cross, walk_done, walk_jump,
-                   walk_misses)
+from .walk import cell_in_box, clip_segment, step_axis, step_cross, step_end, step_jump, walk_begin, walk_misses
 
 #: Golden-ratio based R2 sequence constants (Roberts 2018) for stratified sub-cell samples.
 R2_A1 = wp.constant(0.7548776662466927)
@@ -76,7 +75,7 @@ def optical_depth(
     Only the part of the segment inside ``[box_lo, box_hi)`` (the cells that hold any
     absorption) is walked (``walk.walk_begin``): outside it the extinction is zero. Inside, a
     brick of ``BRICK**3`` cells with no absorption (``bricks[b] == 0``, see
-    ``device_scene.brick_occupancy``) is crossed in one jump (``walk.walk_jump``). A piece of
+    ``device_scene.brick_occupancy``) is crossed in one jump (``walk.step_jump``). A piece of
     length 0 (the segment touches a cell at an edge or corner) adds nothing. The march carries
     only the walk and the additive ``tau``; nothing multiplies across iterations.
     """
@@ -94,30 +93,39 @@ def optical_depth(
     # past this optical depth (in units of the segment parameter) exp(-tau) is 0 in float32
     # in every channel, so the rest of the walk cannot change the result
     opaque = DARK_DEPTH / wp.length(d)
+    step = w.step
+    cell = w.cell
+    left = w.left
+    nxt = w.next
+    t = w.t
     going = int(1)
     while going != 0:
         if tau[0] > opaque and tau[1] > opaque and tau[2] > opaque:
             return wp.vec3(OPAQUE_DEPTH)
-        c = w.cell
-        if walk_done(w) == False:
-            if bricks[((c[0] >> BRICK_SHIFT) * nb1 + (c[1] >> BRICK_SHIFT)) * nb2 + (c[2] >> BRICK_SHIFT)] == wp.uint8(0):
+        if left[0] + left[1] + left[2] > 0:
+            if bricks[((cell[0] >> BRICK_SHIFT) * nb1 + (cell[1] >> BRICK_SHIFT)) * nb2 + (cell[2] >> BRICK_SHIFT)] \
+                    == wp.uint8(0):
                 # an empty brick: take every crossing that stays inside it at once (they add 0)
-                room = wp.vec3i(brick_room(c[0], w.step[0], shape[0], w.left[0]),
-                                brick_room(c[1], w.step[1], shape[1], w.left[1]),
-                                brick_room(c[2], w.step[2], shape[2], w.left[2]))
+                room = wp.vec3i(brick_room(cell[0], step[0], shape[0], left[0]),
+                                brick_room(cell[1], step[1], shape[1], left[1]),
+                                brick_room(cell[2], step[2], shape[2], left[2]))
                 if room[0] + room[1] + room[2] > 0:
-                    jumped = walk_jump(w, room)
-                    if jumped.left[0] + jumped.left[1] + jumped.left[2] < w.left[0] + w.left[1] + w.left[2]:
-                        w = jumped
+                    jc, jl, jn, jt = step_jump(p, d, step, cell, left, nxt, t, room)
+                    if jl[0] + jl[1] + jl[2] < left[0] + left[1] + left[2]:
+                        cell = jc
+                        left = jl
+                        nxt = jn
+                        t = jt
                         continue
-        axis = walk_axis(w)
-        piece = piece_end(w, axis) - w.t
-        if piece > 0.0:
-            tau += sigma[c[0] * stride0 + c[1] * stride1 + c[2]] * piece
+        axis = step_axis(left, nxt)
+        t_next = step_end(nxt, axis, t, w.t_end)
+        if t_next > t:  # a piece of length 0 (edge or corner contact) adds nothing
+            tau += sigma[cell[0] * stride0 + cell[1] * stride1 + cell[2]] * (t_next - t)
+        t = t_next
         if axis < 0:
             going = 0
         else:
-            w = walk_cross(w, axis)
+            cell, left, nxt = step_cross(p, d, step, cell, left, nxt, axis)
     return tau * wp.length(d)
 
 

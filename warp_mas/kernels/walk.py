@@ -14,9 +14,25 @@ the walk. (``t += dt`` drifts by an ulp per step, which let a walk enter an opaq
 3.8e-7 of a cell and black out the light.) Pieces are clamped to the clipped span and never
 negative.
 
-The walk state is a ``Walk``: the current cell, the step and the crossings left per axis (the
-walk cannot leave the box: an axis with none left never moves again), the parameter ``t`` at
-which the current cell was entered, and each axis's next crossing.
+``walk_begin`` clips and sets up a ``Walk``: the first cell, the step and the crossings left per
+axis (the walk cannot leave the box: an axis with none left never moves again), the parameter
+``t`` of the first cell's entry and ``t_end`` of the walk's end, and each axis's next crossing.
+The loop then carries ``(cell, left, next, t)`` as plain vectors and advances them with
+``step_axis`` / ``step_end`` / ``step_cross`` (and ``step_jump`` across empty regions): carrying
+the struct itself through the loop made the march three times slower on the CPU (copies).
+
+A walk, in full::
+
+    w = walk_begin(p, d, t_max, lo, hi)
+    if not walk_misses(w):
+        cell, left, nxt, t = w.cell, w.left, w.next, w.t
+        while True:
+            axis = step_axis(left, nxt)
+            t_next = step_end(nxt, axis, t, w.t_end)
+            ...  # the piece [t, t_next] in cell (length 0 at an edge or corner contact)
+            t = t_next
+            if axis < 0: break
+            cell, left, nxt = step_cross(p, d, w.step, cell, left, nxt, axis)
 """
 
 import warp as wp
@@ -83,14 +99,6 @@ def plane_crossing(p: float, d: float, cell: int, s: int, k: int) -> float:
 
 
 @wp.func
-def axis_next(w: Walk, i: int) -> float:
-    """Parameter of axis ``i``'s next crossing; ``NEVER`` when it has none left."""
-    if w.left[i] == 0:
-        return NEVER
-    return plane_crossing(w.p[i], w.d[i], w.cell[i], w.step[i], 0)
-
-
-@wp.func
 def walk_begin(p: wp.vec3, d: wp.vec3, t_max: float, lo: wp.vec3i, hi: wp.vec3i) -> Walk:
     """The walk of ``p + t d``, ``t`` in ``[0, t_max]``, through the cells ``[lo, hi)`` (a box
     that holds at least one cell). ``walk_misses`` tells whether there is anything to walk."""
@@ -122,7 +130,8 @@ def walk_begin(p: wp.vec3, d: wp.vec3, t_max: float, lo: wp.vec3i, hi: wp.vec3i)
         if w.left[i] > 0 and w.step[i] == 0:
             w.left[i] = 0
     for i in range(3):
-        w.next[i] = axis_next(w, i)
+        if w.left[i] > 0:
+            w.next[i] = plane_crossing(p[i], d[i], w.cell[i], w.step[i], 0)
     return w
 
 
@@ -132,57 +141,14 @@ def walk_misses(w: Walk) -> bool:
 
 
 @wp.func
-def walk_done(w: Walk) -> bool:
-    """No crossing left: the current cell is the last one."""
-    return w.left[0] + w.left[1] + w.left[2] == 0
-
-
-@wp.func
-def walk_axis(w: Walk) -> int:
-    """The axis of the next crossing (the smallest parameter; ties go to the higher axis, and
-    the tied crossing then follows at once with a piece of length 0); -1 when none is left."""
-    if walk_done(w):
-        return -1
-    if w.next[0] < w.next[1] and w.next[0] < w.next[2]:
-        return 0
-    if w.next[1] < w.next[2]:
-        return 1
-    return 2
-
-
-@wp.func
-def piece_end(w: Walk, axis: int) -> float:
-    """Where the current cell's piece ends: the next crossing (``axis``), or the walk's end,
-    never before the piece's start nor after the walk's end."""
-    if axis < 0:
-        return w.t_end
-    return wp.max(wp.min(w.next[axis], w.t_end), w.t)
-
-
-@wp.func
-def walk_cross(w: Walk, axis: int) -> Walk:
-    """Cross into the next cell along ``axis``."""
-    r = w
-    r.t = piece_end(w, axis)
-    r.cell[axis] = w.cell[axis] + w.step[axis]
-    r.left[axis] = w.left[axis] - 1
-    r.next[axis] = axis_next(r, axis)
-    return r
-
-
-@wp.func
-def crossings_taken(w: Walk, i: int, room: int, t_exit: float) -> int:
-    """How many of axis ``i``'s next ``room`` crossings come strictly before ``t_exit``: an
-    estimate from the rate, then corrected against the crossings' own parameters."""
+def crossings_taken(p: float, d: float, c: int, s: int, nxt: float, room: int, t_exit: float) -> int:
+    """How many of an axis's next ``room`` crossings (the first at ``nxt``) come strictly before
+    ``t_exit``: an estimate from the rate, corrected against the crossings' own parameters."""
     if room == 0:
         return 0
-    p = w.p[i]
-    d = w.d[i]
-    c = w.cell[i]
-    s = w.step[i]
     k = room
     if t_exit < NEVER:
-        k = int(wp.clamp(wp.ceil((t_exit - w.next[i]) * wp.abs(d)), 0.0, float(room)))
+        k = int(wp.clamp(wp.ceil((t_exit - nxt) * wp.abs(d)), 0.0, float(room)))
     while k < room and plane_crossing(p, d, c, s, k) < t_exit:
         k += 1
     while k > 0 and plane_crossing(p, d, c, s, k - 1) >= t_exit:
@@ -191,23 +157,82 @@ def crossings_taken(w: Walk, i: int, room: int, t_exit: float) -> int:
 
 
 @wp.func
-def walk_jump(w: Walk, room: wp.vec3i) -> Walk:
-    """Take at once every crossing that comes before the first one that would use more than
-    ``room[i]`` crossings of some axis ``i`` (the crossings that keep the walk inside a region
-    of cells, such as an empty brick). The walk is left in the last cell of that region."""
-    r = w
+def step_jump(p: wp.vec3, d: wp.vec3, step: wp.vec3i, cell: wp.vec3i, left: wp.vec3i, nxt: wp.vec3, t: float,
+              room: wp.vec3i):
+    """Take at once every crossing before the first one that would need more than ``room[i]``
+    crossings of some axis ``i`` (those that keep the walk in a region of cells, such as an empty
+    brick): the new ``(cell, left, next, t)``, in the last cell of that region."""
     t_exit = float(NEVER)
     for i in range(3):
-        if w.left[i] > room[i]:
-            t_exit = wp.min(t_exit, plane_crossing(w.p[i], w.d[i], w.cell[i], w.step[i], room[i]))
-    t_last = w.t
+        if left[i] > room[i]:
+            t_exit = wp.min(t_exit, plane_crossing(p[i], d[i], cell[i], step[i], room[i]))
+    c = cell
+    l = left
+    n = nxt
+    t_last = t
     for i in range(3):
-        k = crossings_taken(w, i, room[i], t_exit)
+        k = crossings_taken(p[i], d[i], cell[i], step[i], nxt[i], room[i], t_exit)
         if k > 0:
-            t_last = wp.max(t_last, plane_crossing(w.p[i], w.d[i], w.cell[i], w.step[i], k - 1))
-            r.cell[i] = w.cell[i] + w.step[i] * k
-            r.left[i] = w.left[i] - k
-    for i in range(3):
-        r.next[i] = axis_next(r, i)
-    r.t = wp.min(t_last, w.t_end)
-    return r
+            t_last = wp.max(t_last, plane_crossing(p[i], d[i], cell[i], step[i], k - 1))
+            c[i] = cell[i] + step[i] * k
+            l[i] = left[i] - k
+            n[i] = NEVER
+            if l[i] > 0:
+                n[i] = plane_crossing(p[i], d[i], c[i], step[i], 0)
+    return c, l, n, t_last
+
+
+@wp.func
+def step_axis(left: wp.vec3i, nxt: wp.vec3) -> int:
+    """The axis of the next crossing (smallest parameter; ties go to the higher axis, and the
+    tied crossing then follows at once with a piece of length 0); -1 when none is left."""
+    if left[0] + left[1] + left[2] == 0:
+        return -1
+    if nxt[0] < nxt[1] and nxt[0] < nxt[2]:
+        return 0
+    if nxt[1] < nxt[2]:
+        return 1
+    return 2
+
+
+@wp.func
+def step_end(nxt: wp.vec3, axis: int, t: float, t_end: float) -> float:
+    """Where the current piece ends: the crossing on ``axis`` (or the walk's end when
+    ``axis < 0``), clamped to ``[t, t_end]``."""
+    e = t_end
+    if axis == 0:
+        e = nxt[0]
+    elif axis == 1:
+        e = nxt[1]
+    elif axis == 2:
+        e = nxt[2]
+    return wp.max(wp.min(e, t_end), t)
+
+
+@wp.func
+def step_cross(p: wp.vec3, d: wp.vec3, step: wp.vec3i, cell: wp.vec3i, left: wp.vec3i, nxt: wp.vec3, axis: int):
+    """Cross into the next cell along ``axis``: the new ``(cell, left, next)``, the crossed
+    axis's next crossing from its plane index."""
+    c = cell
+    l = left
+    n = nxt
+    if axis == 0:
+        c[0] = c[0] + step[0]
+        l[0] = l[0] - 1
+        n[0] = NEVER
+        if l[0] > 0:
+            n[0] = plane_crossing(p[0], d[0], c[0], step[0], 0)
+    elif axis == 1:
+        c[1] = c[1] + step[1]
+        l[1] = l[1] - 1
+        n[1] = NEVER
+        if l[1] > 0:
+            n[1] = plane_crossing(p[1], d[1], c[1], step[1], 0)
+    else:
+        c[2] = c[2] + step[2]
+        l[2] = l[2] - 1
+        n[2] = NEVER
+        if l[2] > 0:
+            n[2] = plane_crossing(p[2], d[2], c[2], step[2], 0)
+    return c, l, n
+

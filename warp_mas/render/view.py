@@ -42,7 +42,7 @@ import numpy as np
 import warp as wp
 
 from ..device_scene import absorbing_box
-from ..kernels.walk import piece_end, walk_axis, walk_begin, walk_cross, walk_misses
+from ..kernels.walk import step_axis, step_cross, step_end, walk_begin, walk_misses
 from ..result import Result
 from ..scene import Scene
 from .camera import Camera
@@ -137,14 +137,18 @@ def render_view_kernel(
         walk = walk_begin(eye, d, BIG, box_lo, box_hi)
         if not walk_misses(walk):
             hit_axis = walk.entry_axis
+            cell = walk.cell
+            left = walk.left
+            nxt = walk.next
+            t = walk.t
             going = int(1)
             while going != 0:
-                c0 = walk.cell[0]
-                c1 = walk.cell[1]
-                c2 = walk.cell[2]
-                axis = walk_axis(walk)
-                t = walk.t
-                seg = piece_end(walk, axis) - t
+                c0 = cell[0]
+                c1 = cell[1]
+                c2 = cell[2]
+                axis = step_axis(left, nxt)
+                t_next = step_end(nxt, axis, t, walk.t_end)
+                seg = t_next - t
                 a = absorption[c0, c1, c2]
                 # a piece of length 0 (the ray touches the cell at an edge or corner) adds nothing
                 if seg > 0.0 and wp.max(wp.max(a[0], a[1]), a[2]) > 0.0:
@@ -189,7 +193,8 @@ def render_view_kernel(
                     going = 0
                 else:
                     # Step into the next cell across the nearest boundary.
-                    walk = walk_cross(walk, axis)
+                    t = t_next
+                    cell, left, nxt = step_cross(eye, d, walk.step, cell, left, nxt, axis)
                     hit_axis = axis
 
     image[row, col] = radiance * exposure + wp.cw_mul(trans, bg)
