@@ -23,7 +23,7 @@ BRICK = 16
 
 def random_absorption(rng, shape, opaque_fraction=0.03):
     """Sparse absorbers in a few bricks (the others stay empty), some colour-selective, some
-    opaque, and a layer of cells on brick faces (index 15 / 16 mod 16)."""
+    opaque, cells on brick faces (index 15 / 16 mod 16), and one dense block."""
     a = np.zeros(tuple(shape) + (3,), np.float32)
     bricks = [range(0, n, BRICK) for n in shape]
     grids = np.meshgrid(*[np.arange(n) for n in shape], indexing="ij")
@@ -45,6 +45,9 @@ def random_absorption(rng, shape, opaque_fraction=0.03):
     a[opaque] = 1.0
     filter_red = live & (rng.random(shape) < 0.01)  # opaque in one channel only
     a[filter_red] = (1.0, 0.0, 0.2)
+    lo = [int(rng.integers(0, max(1, n - 8))) for n in shape]
+    dense = tuple(slice(l, l + 8) for l in lo)  # a dense block: optical depths up to about 20
+    a[dense] = np.where(rng.random(a[dense].shape[:-1] + (1,)) < 0.9, rng.uniform(0.5, 0.95, a[dense].shape), a[dense])
     return a
 
 
