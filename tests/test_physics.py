@@ -116,8 +116,7 @@ def test_anti_aliasing_error_falls_with_samples():
 @pytest.mark.parametrize("samples", [1, 3])
 def test_exact_march_skips_empty_bricks_without_changing_the_result(samples):
     """Jumping across bricks of empty cells only skips additions of 0: the result equals a
-    march that visits every cell, on a sparse scene with objects across bricks, up to the
-    rounding of the crossing times (a jump adds ``k * td`` where the walk adds ``td`` k times)."""
+    march that visits every cell, on a sparse scene with objects across bricks, bit for bit."""
     from warp_mas.blackboard import Blackboard
     from warp_mas.device_scene import DeviceScene
     from warp_mas.propagate import cast_exact, shade
@@ -137,8 +136,9 @@ def test_exact_march_skips_empty_bricks_without_changing_the_result(samples):
     every_cell = DeviceScene(scene, DEVICE)
     assert 0 in every_cell.bricks.numpy(), "the scene should have empty bricks"
     every_cell._bricks = wp.ones_like(every_cell.bricks)  # pretend every brick is occupied
-    board = Blackboard(2, scene.shape, every_cell.device)
+    board = Blackboard(2, scene.shape, every_cell.device, floating=True)
     cast_exact(every_cell, board, every_cell.all_cells, samples)
     _, shading = shade(every_cell, board, "mean")
     np.testing.assert_array_equal(skipping.blackboard.records.numpy()[..., 3], board.records.numpy()[..., 3])
-    np.testing.assert_allclose(skipping.shading, shading.numpy().reshape(skipping.shading.shape), rtol=1e-5, atol=1e-6)
+    # crossings come from their plane index, so a jump lands on the very floats the walk reaches
+    np.testing.assert_array_equal(skipping.shading, shading.numpy().reshape(skipping.shading.shape))

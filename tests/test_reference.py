@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 
 from warp_mas.numpy_baseline import bresenham_blackboard
 from warp_mas.rays import boundary_cells
+from warp_mas.reference.geometry import boundary_cells as oracle_boundary_cells
 from warp_mas.reference import (
     Blackboard,
     ControlAgent,
@@ -160,7 +161,7 @@ def test_light_agent_emits_one_ray_per_boundary_cell_into_its_own_zone():
         blackboard.register(spies[position])
     light = LightAgent(position=(2.5, 1.5), color=(1, 1, 1), intensity=1.0, falloff="none", id=3)
     emitted = light.emit(blackboard, grid)
-    ends = boundary_cells(grid)
+    ends = oracle_boundary_cells(grid)
     assert emitted == len(ends) == blackboard.active_rays
     blackboard.run()
     assert blackboard.active_rays == 0
@@ -395,3 +396,13 @@ def test_defaults_come_from_the_scene_render_table():
     assert reference_propagate(scene, combine="mean").combine == "mean"
     with pytest.raises(ValueError, match="'exact'"):
         reference_propagate(Scene(absorption=np.zeros((2, 2, 3)), lights=lights, render={"method": "exact"}))
+
+
+
+@pytest.mark.parametrize("grid", [(1, 1), (4, 5), (1, 7), (3, 4, 5), (1, 4, 4), (6, 1, 2)])
+def test_kernel_ray_targets_are_the_oracles_boundary_cells(grid):
+    """``warp_mas.rays.boundary_cells`` (face by face, what the kernels use) holds exactly the
+    cells the oracles' raster-order mask finds, each once."""
+    ours = [tuple(c) for c in boundary_cells(grid)]
+    assert len(ours) == len(set(ours))
+    assert sorted(ours) == sorted(tuple(c) for c in oracle_boundary_cells(grid))

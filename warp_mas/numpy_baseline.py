@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .rays import boundary_cells, light_cells
+from .reference.geometry import boundary_cells, light_cell
 
 
 def bresenham_blackboard(absorption: np.ndarray, light_positions: np.ndarray, dtype=np.float64):
@@ -38,7 +38,8 @@ def bresenham_blackboard(absorption: np.ndarray, light_positions: np.ndarray, dt
     n_cells = int(np.prod(grid))
     transmission = (np.asarray(1, dtype) - absorption.astype(dtype)).reshape(n_cells, 3)
     ends = boundary_cells(grid)  # (R, 3) int
-    starts = light_cells(np.asarray(light_positions), grid)  # (L, 3) int
+    starts = np.array([light_cell(p, grid) for p in np.asarray(light_positions).reshape(-1, len(grid))],
+                      np.int64).reshape(-1, 3)  # (L, 3) int
     n_lights = len(starts)
     tsum = np.zeros((n_lights, n_cells, 3), dtype)
     count = np.zeros((n_lights, n_cells), np.int64)

@@ -62,7 +62,10 @@ def cast_bresenham(dscene: DeviceScene, blackboard: Blackboard, ray_ids: wp.arra
 
 
 def cast_exact(dscene: DeviceScene, blackboard: Blackboard, cell_ids: wp.array, samples: int):
-    """Compute (overwrite) the blackboard entries of the cells ``cell_ids`` for every light."""
+    """Compute (overwrite) the blackboard entries of the cells ``cell_ids`` for every light
+    (``blackboard`` must hold float64 records: ``Blackboard(..., floating=True)``)."""
+    if not blackboard.floating:
+        raise TypeError("cast_exact writes float64 records: the blackboard must be Blackboard(..., floating=True)")
     if cell_ids.shape[0] == 0:
         return
     wp.launch(

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..rays import boundary_cells, cell_centres, light_cells, volume_positions
+from .geometry import boundary_cells, cell_centres, light_cell, lifted_point
 from ..scene import FALLOFFS, PointLight, Scene
 from .blackboard import Blackboard, Cell, RayData
 
@@ -83,13 +83,13 @@ class LightAgent:
 
     def cell(self, grid_shape) -> Cell:
         """The ``(z, y, x)`` cell that holds the light."""
-        return tuple(int(v) for v in light_cells([self.position], tuple(grid_shape))[0])
+        return light_cell(self.position, grid_shape)
 
     def emit(self, blackboard: Blackboard, grid_shape) -> int:
         """Write the initial ray data toward every boundary cell to the zone of the light's cell.
 
-        Rays are cast toward the boundary cells in the order of
-        ``warp_mas.rays.boundary_cells``; ray ``k`` carries ``ray_id = k``.
+        Rays are cast toward the boundary cells in raster order
+        (``warp_mas.reference.geometry.boundary_cells``); ray ``k`` carries ``ray_id = k``.
 
         Parameters
         ----------
@@ -108,7 +108,7 @@ class LightAgent:
             raise ValueError(f"grid_shape {grid_shape} has {len(grid_shape)} axes but light {self.id} "
                              f"has position {self.position} with {len(self.position)} components")
         start = self.cell(grid_shape)
-        origin = volume_positions([self.position], len(grid_shape))[0].astype(np.float64)
+        origin = lifted_point(self.position)
         destinations = boundary_cells(grid_shape)
         for ray_id, destination in enumerate(destinations):
             blackboard.write(RayData.cast(self.id, ray_id, origin, start, tuple(destination)))

@@ -35,7 +35,7 @@ from typing import Protocol
 
 import numpy as np
 
-from ..rays import volume_shape
+from .geometry import lifted_shape as volume_shape
 
 Cell = tuple[int, int, int]
 
@@ -52,7 +52,7 @@ class RayData:
     light_id : int
         Index of the light agent that emitted the ray.
     ray_id : int
-        Index of the ray's destination in ``warp_mas.rays.boundary_cells``.
+        Index of the ray's destination in ``warp_mas.reference.geometry.boundary_cells``.
     color : ndarray of float32, shape ``(3,)``
         Current transmittance per RGB channel, ``(1, 1, 1)`` at emission. The light's colour
         and intensity are *not* applied here; they scale the shading summary.

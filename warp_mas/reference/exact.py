@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..rays import volume_shape
+from .geometry import lifted_shape as volume_shape
 
 _R2 = (np.float32(0.7548776662466927), np.float32(0.5698402909980532), np.float32(0.4301597090019468))
 _M32 = 0xFFFFFFFF
