@@ -19,6 +19,7 @@ from .limits import check_record_limits, check_shading_range
 from .kernels import bresenham as kb
 from .kernels import exact as ke
 from .kernels import shading as ks
+from .kernels.records import vec4d
 from .result import Result
 from .scene import Scene
 
@@ -64,7 +65,7 @@ def cast_bresenham(dscene: DeviceScene, blackboard: Blackboard, ray_ids: wp.arra
 def cast_exact(dscene: DeviceScene, blackboard: Blackboard, cell_ids: wp.array, samples: int):
     """Compute (overwrite) the blackboard entries of the cells ``cell_ids`` for every light
     (``blackboard`` must hold float64 records: ``Blackboard(..., floating=True)``)."""
-    if not blackboard.floating:
+    if blackboard.records.dtype != vec4d:
         raise TypeError("cast_exact writes float64 records: the blackboard must be Blackboard(..., floating=True)")
     if cell_ids.shape[0] == 0:
         return
