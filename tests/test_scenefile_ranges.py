@@ -14,9 +14,9 @@ MASK = '[[objects]]\nshape = "mask"\npath = "mask.npy"\nthreshold = {}\n'
 
 CASES = [
     # (id, text, key, value, accepted neighbour)
-    ("samples above 4096", GRID_2D + "[render]\nsamples = 4097\n", "render.samples", 4097,
-     GRID_2D + "[render]\nsamples = 4096\n"),
-    ("samples zero", GRID_2D + "[render]\nsamples = 0\n", "render.samples", 0, GRID_2D + "[render]\nsamples = 1\n"),
+    ("samples above 4096", GRID_2D + "[render]\nmethod = \"exact\"\nsamples = 4097\n", "render.samples", 4097,
+     GRID_2D + "[render]\nmethod = \"exact\"\nsamples = 4096\n"),
+    ("samples zero", GRID_2D + "[render]\nmethod = \"exact\"\nsamples = 0\n", "render.samples", 0, GRID_2D + "[render]\nmethod = \"exact\"\nsamples = 1\n"),
     ("cylinder radius zero", GRID_3D + CYLINDER.format(0), "objects[0].radius", 0, GRID_3D + CYLINDER.format(0.5)),
     ("cylinder radius negative", GRID_3D + CYLINDER.format(-1), "objects[0].radius", -1,
      GRID_3D + CYLINDER.format(1)),
