@@ -95,7 +95,7 @@ def test_frames_equal_full_propagations(tmp_path, method):
         np.testing.assert_allclose(data.per_light, full.per_light, atol=1e-5, rtol=0)
     gif = tmp_path / "out" / "rolling.gif"
     with Image.open(gif) as image:
-        assert image.size == (40 * 12, 32 * 12)  # enlarged towards 512 pixels
+        assert image.size == (40 * 13, 32 * 13)  # enlarged to at least 512 pixels
         assert image.n_frames >= 2
 
 
@@ -106,7 +106,7 @@ def test_3d_png_previews_and_a_frame_count(tmp_path):
     assert len(records) == 3 and all(r["exr"] is None for r in records)
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [f"ball_{k:04d}.png" for k in range(3)]
     with Image.open(tmp_path / "out" / "ball_0001.png") as image:
-        assert image.size == (18 * 28, 16 * 28)  # middle z-slice (ny, nx), enlarged
+        assert image.size == (18 * 29, 16 * 29)  # middle z-slice (ny, nx), enlarged to >= 512
     assert records[1]["cells"] > 0 and records[1]["rays"] == 0  # exact mode from the file
 
 
@@ -115,7 +115,7 @@ def test_3d_previews_through_the_camera(tmp_path):
     path.write_text(SCENE_3D)
     animate(path, tmp_path / "out", device=DEVICE, frames=2, write_exr=False, preview="gif")
     with Image.open(tmp_path / "out" / "ball.gif") as image:
-        assert image.size == (512, 512)  # the default 256x256 view, enlarged
+        assert image.size == (512, 512)  # the default 512x512 view
         assert image.n_frames == 2  # the moving ball changes the view
     with pytest.raises(ValueError, match="view"):
         animate(path, tmp_path / "bad", device=DEVICE, view="top")
@@ -163,3 +163,52 @@ def test_format_frame():
                          "changed_cells": 17, "seconds": 0.0123, "exr": "out/a_0003.exr"})
     assert line == ("frame    3: incremental        work        1,234 (  5.0% of full), 17 cells changed, 0.012 s"
                     " -> out/a_0003.exr")
+
+
+def test_a_failed_animation_keeps_earlier_frames(tmp_path, monkeypatch):
+    import warp_mas.io.preview as preview
+
+    scene = loads_scene(SCENE_2D)
+    out = tmp_path / "o"
+    animate(scene, out, device=DEVICE, frames=2)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert len(before) == 3
+
+    def broken(*args, **kwargs):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(preview, "write_gif", broken)
+    with pytest.raises(OSError, match="disk full"):
+        animate(scene, out, device=DEVICE, frames=3)  # frames 0-2 written to temporaries, then the GIF fails
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_animate_refuses_to_write_over_an_input(tmp_path):
+    scene = loads_scene(SCENE_2D)
+    (tmp_path / "rolling.gif").write_bytes(b"my input")
+    with pytest.raises(ValueError, match="inputs"):
+        animate(scene, tmp_path, device=DEVICE, frames=1, inputs=[tmp_path / "rolling.gif"])
+    assert (tmp_path / "rolling.gif").read_bytes() == b"my input"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rolling.gif"]
+
+
+def test_animate_checks_fps_and_exposure_before_the_first_frame(tmp_path):
+    scene = loads_scene(SCENE_2D)
+    with pytest.raises(ValueError, match="fps"):
+        animate(scene, tmp_path / "a", device=DEVICE, fps=0)
+    with pytest.raises(ValueError, match="exposure"):
+        animate(scene, tmp_path / "a", device=DEVICE, exposure=1e308)
+    assert not (tmp_path / "a").exists()
+
+
+def test_a_gif_too_large_for_the_memory_is_refused_before_the_first_frame(tmp_path, monkeypatch):
+    import warp_mas.memory as memory
+
+    monkeypatch.setattr(memory, "_host_available", lambda: 2**50)
+    monkeypatch.setenv("WARP_MAS_MEMORY_LIMIT", "1M")  # a 512x512 preview is 0.75 MiB a frame
+    scene = loads_scene(SCENE_2D)
+    with pytest.raises(memory.InsufficientMemoryError, match="GIF preview of 2 frames.*preview='png'"):
+        animate(scene, tmp_path / "a", device=DEVICE, frames=2)
+    assert not (tmp_path / "a").exists()
+    records = animate(scene, tmp_path / "a", device=DEVICE, frames=2, preview="png")
+    assert len(records) == 2

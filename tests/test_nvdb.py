@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import warp as wp
 
+import warp_mas as wm
 from warp_mas.io import read_nvdb, write_nvdb
 from warp_mas.io.nvdb import LUMINANCE_WEIGHTS
 from warp_mas.result import Result
@@ -101,3 +102,67 @@ def test_read_checks_shape(tmp_path):
     path = write_nvdb(tmp_path / "v.nvdb", make_result((2, 3, 4)), device=DEVICE)
     with pytest.raises(ValueError, match="shape"):
         read_nvdb(path, (2, 3), device=DEVICE)
+
+
+def _file_grid_name(path) -> str:
+    """The first grid's name from the NanoVDB file header, parsed by hand: a 16-byte file header,
+    then the grid's 176-byte FileMetaData (``nameSize`` at byte 136), then the name."""
+    import struct
+
+    data = open(path, "rb").read()
+    (name_size,) = struct.unpack_from("<I", data, 16 + 136)
+    return data[16 + 176: 16 + 176 + name_size].rstrip(b"\0").decode()
+
+
+@pytest.mark.parametrize("channel, codec, name, expected", [
+    ("rgb", "zip", None, "shading"),
+    ("luminance", "none", None, "luminance"),
+    ("rgb", "none", "room shading", "room shading"),
+])
+def test_grids_have_names(tmp_path, channel, codec, name, expected):
+    result = make_result((4, 5, 6))
+    path = write_nvdb(tmp_path / "n.nvdb", result, channel=channel, codec=codec, name=name, device=DEVICE)
+    assert _file_grid_name(path) == expected
+    with open(path, "rb") as handle:
+        volume = wp.Volume.load_from_nvdb(handle, device=DEVICE)
+    assert volume.get_grid_info().name == expected
+    # the name does not disturb the values
+    back = read_nvdb(path, (4, 5, 6), device=DEVICE)
+    assert back.shape[:3] == (4, 5, 6)
+
+
+@pytest.mark.parametrize("name", ["", "x" * 256, 3])
+def test_bad_grid_name(tmp_path, name):
+    with pytest.raises(ValueError, match="name must be"):
+        write_nvdb(tmp_path / "n.nvdb", make_result((2, 2, 2)), name=name, device=DEVICE)
+    assert not (tmp_path / "n.nvdb").exists()
+
+
+# ----------------------------------------------------------------------------- damaged files
+
+
+def _good_nvdb(tmp_path, codec="zip"):
+    grid = np.zeros((4, 5, 6, 3), np.float32)
+    result = wm.propagate(wm.Scene(grid, [wm.PointLight((1.5, 1.5, 1.5))]), device=DEVICE)
+    return wm.write_nvdb(tmp_path / f"good_{codec}.nvdb", result, codec=codec)
+
+
+@pytest.mark.parametrize("damage", ["empty", "header", "half", "magic", "zip data"])
+def test_damaged_nvdb_names_the_file(tmp_path, damage):
+    from warp_mas.io.nvdb import NvdbFileError
+
+    data = bytearray(_good_nvdb(tmp_path).read_bytes())
+    if damage == "empty":
+        data = data[:0]
+    elif damage == "header":
+        data = data[:12]
+    elif damage == "half":
+        data = data[: len(data) // 2]
+    elif damage == "magic":
+        data[0] ^= 0xFF
+    else:
+        data[len(data) - 40] ^= 0xFF  # inside the compressed grid
+    bad = tmp_path / "bad.nvdb"
+    bad.write_bytes(bytes(data))
+    with pytest.raises(NvdbFileError, match="bad.nvdb: "):
+        wm.read_nvdb(bad, (4, 5, 6), device=DEVICE)

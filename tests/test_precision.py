@@ -108,3 +108,16 @@ def test_falloff_and_sum_past_float32_are_refused_and_the_largest_legal_light_is
     for method in ("bresenham", "exact"):
         top = wm.propagate(one_cell(intensity=FLOAT32_MAX), method=method, device=DEVICE)
         assert np.all(np.isfinite(top.shading)) and top.shading.max() == np.float32(FLOAT32_MAX)
+
+
+def test_several_lights_combine_in_fixed_point_below_the_combined_floor():
+    """The README's limit of the fixed-point combination: per-light values keep T = 1e-30, the
+    combined shading of two lights floors it (2**-61 of the brightest possible sum)."""
+    n = 40
+    a = np.zeros((1, n, 3), np.float32)
+    a[0, 1:] = np.float32(-np.expm1(-69.0 / (n - 1.5)))
+    scene = wm.Scene(absorption=a, lights=[wm.PointLight(position=(0.5, 0.5))] * 2)
+    result = wm.propagate(scene, method="exact", device=DEVICE)
+    assert result.per_light[0, 0, -1, 0] == pytest.approx(np.exp(-69.0), rel=1e-3)
+    assert result.shading[0, -1, 0] == 0.0
+    assert result.shading[0, 20, 0] == pytest.approx(result.per_light[0, 0, 20, 0], rel=1e-6)  # T = 2e-16: kept

@@ -33,5 +33,5 @@ def test_a_ray_through_an_opaque_cells_corner_is_not_stopped(specks, eye, direct
     shading = np.ones((10, 10, 10, 3), np.float32)
     eye = np.array(eye)
     camera = Camera(position=tuple(eye), look_at=tuple(eye + np.array(direction)), fov_deg=20.0, size=(1, 1))
-    pixel = render_view(scene, shading, camera, background=BACKGROUND, ambient=0.0, albedo=0.0, device=DEVICE)[0, 0]
+    pixel = render_view(scene, shading, camera, background=BACKGROUND, ambient=0.0, albedo=0.0, samples=1, device=DEVICE)[0, 0]
     np.testing.assert_allclose(pixel, BACKGROUND, rtol=1e-5)

@@ -28,5 +28,6 @@ def test_surface_shows_the_shading_in_front_of_the_hit_face(axis, sign):
     scene = wm.Scene(absorption=a, lights=[wm.PointLight(position=tuple(eye))])
     camera = Camera(position=tuple(eye), look_at=tuple(eye + d), up=(0.0, 1.0, 0.0) if axis == 0 else (1.0, 0.0, 0.0),
                     fov_deg=10.0, size=(1, 1))
-    pixel = render_view(scene, shading, camera, background=(0.0, 0.0, 0.0), ambient=0.0, device=DEVICE)[0, 0]
+    pixel = render_view(scene, shading, camera, background=(0.0, 0.0, 0.0), ambient=0.0, samples=1, colors=None,
+                         device=DEVICE)[0, 0]
     np.testing.assert_allclose(pixel, (0.25, 0.5, 0.75), rtol=1e-5)

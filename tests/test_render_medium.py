@@ -43,7 +43,7 @@ def test_slab_matches_the_emission_absorption_integral(a, albedo, rtol, directio
     d = np.asarray(direction)
     camera = Camera(position=tuple(eye), look_at=tuple(eye + 10 * d), fov_deg=30.0, size=(1, 1))
     pixel = render_view(scene, shading, camera, background=BACKGROUND, albedo=albedo, ambient=0.0,
-                        device=DEVICE)[0, 0].astype(np.float64)
+                        samples=1, device=DEVICE)[0, 0].astype(np.float64)
     length = (SLAB[1] - SLAB[0]) * np.linalg.norm(d) / d[2]
     expected, t = closed_form(a, length, albedo)
     if a[0] >= 0.5:

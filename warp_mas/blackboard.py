@@ -47,10 +47,21 @@ class Blackboard:
         self.n_lights = int(n_lights)
         self.n_cells = int(np.prod(self.grid))
         self.device = wp.get_device(device)
+        from .memory import require
+
+        require(self.n_lights * self.n_cells * 4 * 8, f"a blackboard of {self.n_lights} light(s) x {self.n_cells} cells",
+                "use fewer lights or a smaller grid (propagate(..., per_light=False) works in batches)",
+                device=self.device)
         self.floating = bool(floating)
         #: ``(n_lights, n_cells)`` records ``(r, g, b, count)``: int64 with sums scaled by
         #: ``2**40``, or float64 (``floating``).
         self.records = zeros_records((self.n_lights, self.n_cells), self.device, self.floating)
+
+    def __repr__(self) -> str:
+        from .describe import nbytes_text, plural, shape_text
+
+        return (f"Blackboard({plural(self.n_lights, 'light')} x {shape_text(self.grid)} cells, "
+                f"on {self.device}, {nbytes_text(self.nbytes)})")
 
     def zero(self):
         self.records.zero_()

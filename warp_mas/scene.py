@@ -1,7 +1,7 @@
 """Step 1 of the paper, scene initialisation: the absorption grid (object agents) and the
 point lights (light agents), validated once so that every later step can trust them.
 
-Coordinates follow ``CONVENTIONS.md``: array-axis order, ``(y, x)`` in 2D and ``(z, y, x)`` in
+Coordinates follow ``docs/conventions.md``: array-axis order, ``(y, x)`` in 2D and ``(z, y, x)`` in
 3D; cell ``(i, j)`` covers ``[i, i+1) x [j, j+1)``; one cell is one unit of length.
 """
 
@@ -162,6 +162,16 @@ class Scene:
     def light_intensities(self) -> np.ndarray:
         return np.array([light.intensity for light in self.lights], dtype=np.float32)
 
+    def __repr__(self) -> str:
+        from .describe import nbytes_text, plural, range_text, shape_text
+
+        extra = "".join([f", {plural(len(self.objects), 'object')}" if self.objects else "",
+                         f", {len(self.animation)} keyframe table(s)" if self.animation else "",
+                         ", camera" if self.camera else "",
+                         f", voxel_size={self.voxel_size:g}" if self.voxel_size != 1.0 else ""])
+        return (f"Scene({self.name!r}, {shape_text(self.shape)} grid, {plural(len(self.lights), 'light')}, "
+                f"absorption {range_text(self.absorption)}{extra}, {nbytes_text(self.absorption.nbytes)})")
+
     def replace(self, **changes) -> "Scene":
         """Return a copy of the scene with some fields replaced (and validated again)."""
         fields = dict(absorption=self.absorption, lights=list(self.lights), voxel_size=self.voxel_size,
@@ -171,10 +181,33 @@ class Scene:
         return Scene(**fields)
 
 
+#: Host bytes per absorption value while validating: the float32 copy and a boolean temporary.
+_VALIDATE_BYTES = 4 + 1
+
+
+def _check_shape_before_copy(absorption) -> None:
+    """Shape and memory checks of an array-like that already has a shape (a NumPy array, a
+    broadcast view), before it is copied: a huge view must not be materialised first."""
+    shape = getattr(absorption, "shape", None)
+    if not isinstance(shape, tuple) or not all(isinstance(n, (int, np.integer)) for n in shape):
+        return
+    if len(shape) not in (3, 4) or shape[-1] != 3:
+        raise ValueError(f"absorption must have shape (ny, nx, 3) or (nz, ny, nx, 3), got {shape}")
+    cells = math.prod(int(n) for n in shape[:-1])
+    if cells > MAX_CELLS:
+        raise ValueError(f"absorption has {cells} cells, more than the {MAX_CELLS} that 32-bit cell "
+                         f"indices address, got shape {shape}")
+    from .memory import require
+
+    require(cells * 3 * _VALIDATE_BYTES, f"Scene.absorption of shape {shape} (copied as float32)",
+            "use a smaller grid", host=True)
+
+
 def validate_absorption(absorption) -> np.ndarray:
     """Check an absorption grid and return it as a C-contiguous float32 array (a copy)."""
     if hasattr(absorption, "numpy") and not isinstance(absorption, np.ndarray):
         absorption = absorption.numpy()  # a Warp array
+    _check_shape_before_copy(absorption)
     try:
         grid = np.array(absorption, dtype=np.float32, order="C", copy=True)
     except (TypeError, ValueError):
@@ -200,6 +233,8 @@ def validate_lights(lights, shape: tuple[int, ...]) -> list[PointLight]:
     """Check that there is at least one light and that each lies inside the grid."""
     if isinstance(lights, PointLight):
         lights = [lights]
+    if lights is None or isinstance(lights, (str, bytes)) or not hasattr(lights, "__iter__"):
+        raise TypeError(f"lights must be a PointLight or a sequence of PointLight, got {lights!r}")
     lights = list(lights)
     if not lights:
         raise ValueError("lights must hold at least one PointLight, got []")
