@@ -1,4 +1,4 @@
-"""What the benchmark scripts share: best-of timing, the 2D room and the medium 3D scene."""
+"""What the benchmark scripts share: best-of timing, the 2D room and the 3D medium scenes."""
 
 from __future__ import annotations
 

@@ -3,9 +3,12 @@
     python benchmarks/run.py --quick          # a few minutes on a 2-core CPU machine
     python benchmarks/run.py                  # every case, 256^3 included
     python benchmarks/run.py --only propagate # one group: propagate, breakdown, 3d, gradients,
-                                              # incremental, render, startup,
+                                              # incremental, render, startup, distributed,
+                                              # interreflection, threads
+    WARP_MAS_THREADS=N python benchmarks/run.py --only threads  # 1 and N CPU threads side by side
 
-                                              # distributed
+Every Warp row runs with the default thread count (``WARP_MAS_THREADS``, else every CPU this
+process may use) unless it says ``threads``.
 
 Propagation rows: ``case``, ``impl`` (reference, numpy, warp-cpu, warp-cuda where a GPU exists;
 ``warp-cpu`` is the whole ``wm.propagate`` with shading and copies back, ``warp-cpu-blackboard``
@@ -213,6 +216,8 @@ GROUPS = {
     "render": lambda quick: bench_module("bench_render", quick),
     "startup": lambda quick: bench_module("bench_startup", quick),
     "distributed": lambda quick: bench_module("bench_distributed", quick),
+    "interreflection": lambda quick: bench_module("bench_interreflection", quick),
+    "threads": lambda quick: bench_module("bench_threads", quick),
 }
 
 

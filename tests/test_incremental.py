@@ -154,7 +154,7 @@ def test_shade_window_equals_the_shading_kernel():
     wp.launch(ka.shade_window, dim=int(np.prod(np.subtract(hi, lo))),
               inputs=[bb.records, ds.shape_vec, wp.vec3i(*lo), wp.vec3i(*np.subtract(hi, lo)),
                       ds.light_positions64, ds.light_radiance, ds.light_falloff,
-                      *map(wp.float64, scene_constants(ds, "mean"))],
+                      *map(wp.float64, scene_constants(ds, "mean")), 0],
               outputs=[per_light, shading, wp.empty(0, dtype=vec3l, device=DEVICE)], device=DEVICE)
     window = tuple(slice(a, b) for a, b in zip(lo, hi))
     ref = reference[1].numpy().reshape(scene.shape + (3,))

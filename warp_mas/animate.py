@@ -227,7 +227,7 @@ def animate(scene, outdir, *, method: str | None = None, combine: str | None = N
             device=None, frames=None, write_exr: bool = True, preview: str | None = "gif", progress=None,
             memory_cap_bytes=None, exposure="auto", fps: float = 12.0, slice_axis: int = 0,
             view: str = "camera", curve: str = "clamp", gamma=2.2, objects: bool = True,
-            client=None, inputs=()) -> list[dict]:
+            client=None, inputs=(), threads: int | None = None) -> list[dict]:
     """Propagate every frame of an animated scene incrementally and write the frames.
 
     Parameters
@@ -277,6 +277,8 @@ def animate(scene, outdir, *, method: str | None = None, combine: str | None = N
         More files the run reads (the scene file when ``scene`` is a Scene); no output may be
         one of them. The scene file (``scene`` given as a path) and the files of mask and voxel
         objects are always included.
+    threads : int, optional
+        CPU threads, as for :func:`warp_mas.propagate`.
 
     Returns
     -------
@@ -299,7 +301,8 @@ def animate(scene, outdir, *, method: str | None = None, combine: str | None = N
         scene, outdir, frames=frames, write_exr=write_exr, preview=preview, progress=progress, view=view,
         slice_axis=slice_axis, fps=fps, exposure=exposure, curve=curve, gamma=gamma)
     stem = _stem(scene, source)
-    prop = Propagator(scene, method, combine, samples=samples, device=device, memory_cap_bytes=memory_cap_bytes)
+    prop = Propagator(scene, method, combine, samples=samples, device=device, memory_cap_bytes=memory_cap_bytes,
+                      threads=threads)
     if preview == "gif":
         from .io.preview import write_gif  # checked now, not after the last frame
     if write_exr:

@@ -13,19 +13,23 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from . import host_buffers
 from .kernels.records import FIXED_BITS, vec4d, vec4l
 
 FIXED_SCALE = float(2**FIXED_BITS)
 
 
 def zeros_records(shape: tuple[int, int], device, floating: bool = False) -> wp.array:
-    """A zeroed records array. On the CPU it wraps ``np.zeros`` (calloc: fresh pages are zero
-    already, so no pass writes them before the rays do); a 134 MB blackboard then costs 22 ms
-    to allocate, zero and touch instead of 80 ms with ``wp.zeros``. The Warp array keeps the
-    NumPy buffer alive."""
+    """A zeroed records array (float64 records with ``floating``, else fixed-point int64). On
+    the CPU it wraps a NumPy array: one that an earlier call used and nobody holds any more,
+    zeroed (``warp_mas.host_buffers``: no page faults), else ``np.zeros`` (calloc: fresh pages
+    are zero already, so no pass writes them before the rays do; a 134 MB blackboard then costs
+    22 ms to allocate, zero and touch instead of 80 ms with ``wp.zeros``). The Warp array keeps
+    the NumPy buffer alive."""
     dtype, np_dtype = (vec4d, np.float64) if floating else (vec4l, np.int64)
     if device.is_cpu:
-        return wp.array(np.zeros(tuple(shape) + (4,), np_dtype), dtype=dtype, device=device, copy=False)
+        host = host_buffers.take(tuple(shape) + (4,), np_dtype, zero=True)
+        return wp.array(host, dtype=dtype, device=device, copy=False)
     return wp.zeros(shape, dtype=dtype, device=device)
 
 
@@ -78,6 +82,11 @@ class Blackboard:
         if self.floating:
             return sums.astype(np.float64)
         return sums.astype(np.float64) / FIXED_SCALE
+
+    def total_count(self) -> int:
+        """The sum of every record's count (the work of a Bresenham pass), without copies on
+        the CPU."""
+        return int(self.records.numpy()[..., 3].sum(dtype=np.int64))
 
     @property
     def ray_count(self) -> np.ndarray:

@@ -160,6 +160,15 @@ def _check_memory(scene, device, command: str) -> None:
     check_memory(scene, True, device, caller=f"warp-mas {command}")
 
 
+def _check_threads(threads):
+    """``--threads`` (or, without it, ``$WARP_MAS_THREADS``) checked before any work."""
+    from .threads import resolve_threads
+
+    if threads is not None and threads < 1:
+        raise CommandError(f"--threads must be >= 1, got {threads}")
+    resolve_threads(threads)
+
+
 def _load(args):
     from .scenefile import load_scene
 
@@ -194,6 +203,14 @@ def _look(args) -> dict:
     return {"exposure": args.exposure, "curve": args.curve, "gamma": args.gamma}
 
 
+def _bounces(args, scene, method) -> int:
+    """``--bounces`` (default: the scene's ``[render] bounces``), checked before any work."""
+    from .propagate import resolve_bounces
+
+    return resolve_bounces(scene, method, args.bounces)
+
+
+
 def _header(scene, method: str, combine: str, samples: int, extra: str = "") -> None:
     """The first line of a command: what is about to be computed."""
     _say(f"{scene.name}: {'x'.join(map(str, scene.shape))} grid, {len(scene.lights)} light(s), "
@@ -215,25 +232,29 @@ def _preview(scene, result, args):
 def cmd_render(args) -> None:
     scene = _load(args)
     method, combine, samples = _settings(args, scene)
+    bounces = _bounces(args, scene, method)
+    if bounces and getattr(args, "scheduler", None):
+        raise CommandError("--bounces is not available with --scheduler yet: run it on this machine")
     device = _check_device(args.device)
     _check_memory(scene, device, "render")
     stem = Path(args.scene).stem
     outputs, (exr_temp, png_temp) = _outputs(args, scene, [f"{stem}.exr", f"{stem}.png"])
     with outputs:
         n_rays = "every cell" if method == "exact" else "the boundary cells"
-        _header(scene, method, combine, samples)
+        _header(scene, method, combine, samples, f", bounces={bounces}" if bounces else "")
         from .io.exr import write_exr
         from .io.preview import write_png
         from .propagate import propagate
 
-        _prepare_kernels(device, method)
+        _prepare_kernels(device, method, *(["interreflection"] if bounces else []))
         client = _client(args)
         start = time.perf_counter()
         try:
             result = propagate(scene, method, combine, samples=samples, device=device,
                                progress=Progress(f"propagating toward {n_rays}",
                                                  "ray" if method == "bresenham" else "cell"),
-                               client=client)
+                               client=client, threads=args.threads,
+                               **({"bounces": bounces} if bounces else {}))
         finally:
             if client is not None:
                 client.close()
@@ -245,7 +266,8 @@ def cmd_render(args) -> None:
         write_exr(exr_temp, result)
         write_png(png_temp, _preview(scene, result, args))
     exr, png = outputs.final(exr_temp), outputs.final(png_temp)
-    _say(f"wrote {exr} (linear HDR shading, {len(scene.lights)} per-light layer(s))")
+    _say(f"wrote {exr} (linear HDR shading, {len(scene.lights)} per-light layer(s)"
+         + (", direct and indirect layers)" if bounces else ")"))
     _say(f"wrote {png} (tone-mapped preview{', the camera view' if scene.ndim == 3 else ''})")
     _say(f"done in {time.perf_counter() - start:.3f} s")
 
@@ -277,7 +299,7 @@ def cmd_compare(args) -> None:
         panels["shadow volumes"] = shadow_volume(scene, combine=combine).shading
         t2 = time.perf_counter()
         panels[f"light ray-casting ({method})"] = propagate(scene, method, combine, samples=samples,
-                                                            device=device).shading
+                                                            device=device, threads=args.threads).shading
         t3 = time.perf_counter()
         _say(f"{scene.name}: shadow mapping {t1 - t0:.3f} s, shadow volumes {t2 - t1:.3f} s, "
              f"ray casting {t3 - t2:.3f} s")
@@ -303,13 +325,13 @@ def cmd_animate(args) -> None:
     device = _check_device(args.device)
     from .animate import animate
 
-    _prepare_kernels(args.device, method, "incremental")
+    _prepare_kernels(device, method, "incremental")
     client = _client(args)
     start = time.perf_counter()
     try:
         rows = animate(scene, outdir, method=method, combine=combine, samples=samples, device=device,
                        frames=args.frames, progress=_say, objects=args.objects, client=client,
-                       inputs=[args.scene], **_look(args))
+                       inputs=[args.scene], threads=args.threads, **_look(args))
     finally:
         if client is not None:
             client.close()
@@ -321,6 +343,7 @@ def cmd_view(args) -> None:
     if scene.ndim != 3:
         raise CommandError(f"view needs a 3D scene; {args.scene} is {scene.ndim}D with shape {scene.shape}")
     method, combine, samples = _settings(args, scene)
+    bounces = _bounces(args, scene, method)
     device = _check_device(args.device)
     from .render import Camera
     from .render.view import check_view_memory
@@ -336,13 +359,16 @@ def cmd_view(args) -> None:
         from .previews import camera_view, view_picture
         from .propagate import propagate
 
-        _header(scene, method, combine, samples, f"; a {camera.size[1]}x{camera.size[0]} view")
-        _prepare_kernels(device, method, "view")
+        _header(scene, method, combine, samples, (f", bounces={bounces}" if bounces else "")
+                + f"; a {camera.size[1]}x{camera.size[0]} view")
+        _prepare_kernels(device, method, "view", *(["interreflection"] if bounces else []))
         start = time.perf_counter()
         result = propagate(scene, method, combine, samples=samples, device=device,
-                           progress=Progress("propagating", "ray" if method == "bresenham" else "cell"))
+                           progress=Progress("propagating", "ray" if method == "bresenham" else "cell"),
+                           bounces=bounces, threads=args.threads)
         t1 = time.perf_counter()
-        image, stops, camera = camera_view(scene, result, exposure=args.exposure, device=device, camera=camera)
+        image, stops, camera = camera_view(scene, result, exposure=args.exposure, device=device, camera=camera,
+                                          threads=args.threads)
         t2 = time.perf_counter()
         _say(f"{scene.name}: propagated in {t1 - start:.3f} s ({method}), rendered {image.shape[1]}x{image.shape[0]} "
              f"view in {t2 - t1:.3f} s")
@@ -418,15 +444,22 @@ def build_parser() -> argparse.ArgumentParser:
                        help="preview display gamma, or 'srgb' (default 1: pixel value = shading, as in the paper)")
         p.add_argument("--no-objects", dest="objects", action="store_false",
                        help="2D previews: do not draw the objects over the shading")
+        p.add_argument("--threads", type=int, default=None,
+                       help="CPU threads (default: $WARP_MAS_THREADS, else every CPU this process may use)")
 
     def scheduler(p):
         p.add_argument("--scheduler", metavar="ADDRESS", default=None,
                        help="a Dask scheduler (tcp://host:8786): propagate on its workers, write the files here")
         p.add_argument("--connect-timeout", type=float, default=10.0, help="seconds to wait for --scheduler")
 
+    def bounces(p):
+        p.add_argument("--bounces", type=int, help="orders of diffuse reflection (needs --method exact and "
+                                                   "physical falloff; default: the scene's [render] bounces, else 0)")
+
     p = sub.add_parser("render", help="propagate a scene; write EXR and a PNG preview")
     common(p)
     scheduler(p)
+    bounces(p)
     p.set_defaults(func=cmd_render)
     p = sub.add_parser("compare", help="shadow mapping, shadow volumes and ray casting side by side (2D)")
     common(p)
@@ -439,6 +472,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_animate)
     p = sub.add_parser("view", help="render a 3D scene from its [camera]")
     common(p)
+    bounces(p)
     p.set_defaults(func=cmd_view)
     return parser
 
@@ -453,6 +487,7 @@ def main(argv=None) -> int:
             raise CommandError(f"scene file {args.scene!r} does not exist")
         if not Path(args.scene).is_file():
             raise CommandError(f"scene file {args.scene!r} is not a file")
+        _check_threads(args.threads)
         args.func(args)
     except (CommandError, ValueError, TypeError, OSError) as exc:
         print(f"warp-mas: error: {exc}", file=sys.stderr)

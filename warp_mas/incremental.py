@@ -57,7 +57,7 @@ Memory and the cap
 * the current device field (12 bytes a cell; the previous one is held only during a frame) and
   the host copy of the grid (12 bytes a cell);
 * the output buffers (``(n_lights + 1) * n_cells * 12`` bytes), updated in place frame to frame;
-* the device ray targets and id lists of the full pass, the changed-cell mask (1 byte a cell,
+* the device ray targets, per-ray step counts and id lists of the full pass, the changed-cell mask (1 byte a cell,
   Bresenham) or the per-slice counts (exact);
 * the **change log**: one :class:`ChangeRecord` per incremental frame since the last full
   computation -- the changed cells (id, old and new absorption: 28 bytes a cell), the object
@@ -97,6 +97,7 @@ from .propagate import (cast_bresenham, cast_exact, check_memory, exact_work, ma
                         scene_constants, shade)
 from .result import Result
 from .scene import Scene, validate_absorption
+from .threads import check_threads, parallel_launch
 
 __all__ = ["Propagator", "ChangeRecord", "changed_boxes", "shadow_window", "MAX_BOXES"]
 
@@ -106,6 +107,10 @@ MAX_BOXES = 8
 #: Two groups of changed cells are boxed separately when at least this many empty cell slices
 #: separate them (each box is dilated by one cell, so narrower gaps save nothing).
 MIN_GAP = 3
+
+#: CPU threads share a fused Bresenham update only when its rays walk at least this many cells
+#: per cell of the grid: each extra thread's copy of the light's records costs a pass over them.
+SPLIT_WORK_PER_CELL = 4
 
 #: Bresenham frames that select more than this fraction of all (light, ray) pairs are computed in
 #: full: removing and re-adding a ray costs twice its cast.
@@ -316,6 +321,10 @@ class Propagator:
         Bresenham: replace each affected ray's contribution in one walk (kernel
         ``bresenham_update``, the default) rather than with two ``cast_bresenham`` passes
         (``sign=-1`` with the old, ``+1`` with the new transmission). The results are identical.
+    threads : int, optional
+        CPU threads the kernels are split over (``warp_mas.threads``); default
+        ``WARP_MAS_THREADS``, else every CPU this process may use. Every frame is bit-identical
+        for every thread count.
 
     Examples
     --------
@@ -329,8 +338,10 @@ class Propagator:
     """
 
     def __init__(self, scene: Scene, method: str | None = None, combine: str | None = None, *,
-                 samples: int | None = None, device=None, memory_cap_bytes=None, fused: bool = True):
+                 samples: int | None = None, device=None, memory_cap_bytes=None, fused: bool = True,
+                 threads: int | None = None):
         method, combine, samples = resolve_settings(scene, method, combine, samples)
+        check_threads(threads)
         if not isinstance(fused, bool):
             raise TypeError(f"fused must be a bool, got {fused!r}")
         self.fused = fused
@@ -338,7 +349,7 @@ class Propagator:
         self._cap_arg = _check_cap(memory_cap_bytes)
         check_memory(scene, True, device, caller="Propagator")  # every light's blackboard and shading stay on the device
         self._scene = scene
-        self._dscene = DeviceScene(scene, device)
+        self._dscene = DeviceScene(scene, device, threads=threads)
         ds = self._dscene
         self.device = ds.device
         load_kernels(modules_for(method, "incremental"), self.device)  # compiling stays out of frame times
@@ -422,7 +433,8 @@ class Propagator:
     def memory_breakdown(self) -> dict:
         """What :attr:`memory_bytes` counts, in bytes, by part."""
         ds, n = self._dscene, self._dscene.n_cells
-        static = sum(int(a.capacity) for a in (ds._ray_ends, ds._all_rays, ds._all_cells) if a is not None)
+        static = sum(int(a.capacity) for a in (ds._ray_ends, ds._all_rays, ds._all_cells, ds._ray_steps)
+                     if a is not None)
         static += ds.n_lights * (12 + 12 + 12 + 4)
         outputs = 0 if self._outputs is None else sum(int(a.capacity) for a in self._outputs)
         return {
@@ -671,15 +683,17 @@ class Propagator:
         light ``l`` alone (``None``: every light)."""
         ds = self._dscene
         if l is None or ds.n_lights == 1:
-            view = SimpleNamespace(device=ds.device, shape_vec=ds.shape_vec, ray_ends=ds.ray_ends,
+            view = SimpleNamespace(device=ds.device, shape_vec=ds.shape_vec, ray_ends=ds.ray_ends, ray_ends_np=ds.ray_ends_np,
                                    light_cells=ds.light_cells, light_positions=ds.light_positions,
                                    shape3=ds.shape3, n_cells=ds.n_cells, light_cells_np=ds.light_cells_np,
-                                   n_lights=ds.n_lights, jitter=ds.jitter)
+                                   n_lights=ds.n_lights, jitter=ds.jitter, threads=ds.threads,
+                                   ray_steps=ds.ray_steps if self.method == "bresenham" else None)
         else:
-            view = SimpleNamespace(device=ds.device, shape_vec=ds.shape_vec, ray_ends=ds.ray_ends,
+            view = SimpleNamespace(device=ds.device, shape_vec=ds.shape_vec, ray_ends=ds.ray_ends, ray_ends_np=ds.ray_ends_np,
                                    light_cells=ds.light_cells[l:l + 1], light_positions=ds.light_positions[l:l + 1],
                                    shape3=ds.shape3, n_cells=ds.n_cells, light_cells_np=ds.light_cells_np[l:l + 1],
-                                   n_lights=1, jitter=ds.jitter)
+                                   n_lights=1, jitter=ds.jitter, threads=ds.threads,
+                                   ray_steps=ds.ray_steps[l:l + 1] if self.method == "bresenham" else None)
         view.transmission = field_array
         view.extinction = field_array
         view.box_lo, view.box_hi = wp.vec3i(*self._box[0]), wp.vec3i(*self._box[1])
@@ -696,6 +710,13 @@ class Propagator:
         if self.method == "bresenham":
             return transmission_of(absorption_rows)
         return extinction_of(absorption_rows)
+
+    def _ray_work(self, l: int, rays: wp.array) -> int:
+        """Upper bound of the cells the rays ``rays`` of light ``l`` walk (their full lengths)."""
+        if not self.device.is_cpu:
+            return 0
+        ends = self._dscene.ray_ends_np[rays.numpy()]
+        return int((np.abs(ends - self._dscene.light_cells_np[l]).max(axis=1) + 1).sum())
 
     def _sum_counts(self) -> int:
         """Total of the blackboard's ray counts (every deposit adds or removes one)."""
@@ -738,9 +759,11 @@ class Propagator:
                 counts = wp.zeros(ds.n_lights, dtype=wp.int32, device=self.device)
                 ids = wp.empty((ds.n_lights, ds.n_rays), dtype=wp.int32, device=self.device)
                 changed = self._changed_mask(change.cells, 1)
-                wp.launch(ka.select_rays, dim=(ds.n_lights, ds.n_rays),
-                          inputs=[ds.light_cells, ds.ray_ends, ds.shape_vec, box_lo, box_hi, changed],
-                          outputs=[counts, ids], device=self.device)
+                # CPU threads take whole lights (each light's list is appended to by one thread)
+                parallel_launch(ka.select_rays, dim=(ds.n_lights, ds.n_rays),
+                                inputs=[ds.light_cells, ds.ray_ends, ds.shape_vec, box_lo, box_hi, changed],
+                                outputs=[counts, ids], device=self.device, threads=ds.threads,
+                                sliced={"light_cells": 0, "counts": 0, "ray_ids": 0})
                 self._changed_mask(change.cells, 0)
                 n_sel = counts.numpy()
                 selection = [wp.clone(ids[l][: int(n_sel[l])]) for l in range(ds.n_lights)]
@@ -816,9 +839,15 @@ class Propagator:
             steps = wp.zeros(3, dtype=wp.int64, device=self.device)
             for l, rays in enumerate(selection):
                 if rays.shape[0]:
-                    wp.launch(ka.bresenham_update, dim=rays.shape[0],
-                              inputs=[old_field, new_field, ds.shape_vec, l, ds.light_cells, ds.ray_ends, rays],
-                              outputs=[bb.records, steps], device=self.device)
+                    # CPU threads take slices of the rays, each adding into its own copy of this
+                    # light's records (integers: summed exactly afterwards); only when the rays'
+                    # work is large beside that copy, which costs a pass over the light's cells
+                    threads = ds.threads if self._ray_work(l, rays) >= SPLIT_WORK_PER_CELL * ds.n_cells else 1
+                    parallel_launch(ka.bresenham_update, dim=(rays.shape[0],),
+                                    inputs=[old_field, new_field, ds.shape_vec, 0, ds.light_cells[l:l + 1],
+                                            ds.ray_ends, rays],
+                                    outputs=[bb.records[l:l + 1], steps], device=self.device, threads=threads,
+                                    sliced={"ray_ids": 0}, partial=("records", "steps"))
             n_old, n_new, walked = (int(v) for v in steps.numpy())
             work = n_old + n_new
             self._count_total += n_new - n_old
@@ -903,11 +932,12 @@ class Propagator:
         per_light, shading = self._outputs
         scale, factor = scene_constants(ds, self.combine)
         lo, hi = window
-        wp.launch(ka.shade_window, dim=n_window,
-                  inputs=[bb.records, ds.shape_vec, wp.vec3i(*lo),
-                          wp.vec3i(*np.subtract(hi, lo)), ds.light_positions64, ds.light_radiance, ds.light_falloff,
-                          wp.float64(scale), wp.float64(factor)],
-                  outputs=[per_light, shading, wp.empty(0, dtype=vec3l, device=self.device)], device=self.device)
+        parallel_launch(ka.shade_window, dim=(n_window,),
+                        inputs=[bb.records, ds.shape_vec, wp.vec3i(*lo),
+                                wp.vec3i(*np.subtract(hi, lo)), ds.light_positions64, ds.light_radiance,
+                                ds.light_falloff, wp.float64(scale), wp.float64(factor), 0],
+                        outputs=[per_light, shading, wp.empty(0, dtype=vec3l, device=self.device)],
+                        device=self.device, threads=ds.threads, offset="k0")
         return n_window
 
 

@@ -14,6 +14,7 @@ from numbers import Integral
 import numpy as np
 import warp as wp
 
+from . import host_buffers
 from .blackboard import Blackboard
 from .device_scene import DeviceScene
 from .limits import check_record_limits, check_shading_range
@@ -24,6 +25,8 @@ from .kernel_cache import load_kernels, modules_for
 from .kernels.records import vec4d
 from .result import Result
 from .scene import Scene
+from .orthants import NO_SPLIT, cast_in_groups
+from .threads import check_threads, enough_lights, parallel_launch
 
 METHODS = ("bresenham", "exact")
 COMBINES = ("mean", "sum")
@@ -51,16 +54,34 @@ def resolve_settings(scene: Scene, method=None, combine=None, samples=None) -> t
     return method, combine, int(samples)
 
 
-def cast_bresenham(dscene: DeviceScene, blackboard: Blackboard, ray_ids: wp.array, sign: int = 1):
-    """Cast the rays ``ray_ids`` of every light and add (``sign=1``) or remove (-1) their data."""
+def cast_bresenham(dscene: DeviceScene, blackboard: Blackboard, ray_ids: wp.array, sign: int = 1, *,
+                   transmission: wp.array | None = None, record_tape: bool = True):
+    """Cast the rays ``ray_ids`` of every light and add (``sign=1``) or remove (-1) their data
+    (through ``transmission``, default the scene's).
+
+    On CPU threads: by light when there are enough lights (each thread writes its own lights'
+    records), else by the orthant of the rays' ends around each light
+    (``warp_mas.orthants``); either way no two threads write the same record."""
     if ray_ids.shape[0] == 0:
         return
-    wp.launch(
+    transmission = dscene.transmission if transmission is None else transmission
+    threads = dscene.threads if dscene.device.is_cpu else 1
+    if threads > 1 and not enough_lights(dscene.n_lights, threads):
+        cast_in_groups(transmission, dscene.shape3, dscene.light_cells, dscene.light_cells_np, dscene.ray_ends,
+                       dscene.ray_ends_np, ray_ids, sign, blackboard.records, dscene.ray_steps, threads,
+                       grid=dscene.grid if ray_ids is getattr(dscene, "_all_rays", None) else None)
+        return
+    parallel_launch(
         kb.bresenham_deposit,
         dim=(dscene.n_lights, ray_ids.shape[0]),
-        inputs=[dscene.transmission, dscene.shape_vec, dscene.light_cells, dscene.ray_ends, ray_ids, wp.int64(sign)],
-        outputs=[blackboard.records],
+        inputs=[transmission, dscene.shape_vec, dscene.light_cells, dscene.ray_ends, ray_ids, wp.int64(sign),
+                wp.vec3i(*NO_SPLIT)],
+        outputs=[blackboard.records, blackboard.records, dscene.ray_steps],
         device=dscene.device,
+        threads=threads,
+        record_tape=record_tape,
+        split_axis=0,
+        sliced={"light_cells": 0, "records": 0, "spill": 0, "ray_steps": 0},
     )
 
 
@@ -71,7 +92,7 @@ def cast_exact(dscene: DeviceScene, blackboard: Blackboard, cell_ids: wp.array, 
         raise TypeError("cast_exact writes float64 records: the blackboard must be Blackboard(..., floating=True)")
     if cell_ids.shape[0] == 0:
         return
-    wp.launch(
+    parallel_launch(  # a gather: CPU threads take slices of the cells
         ke.exact_gather,
         dim=(dscene.n_lights, cell_ids.shape[0]),
         inputs=[dscene.extinction, dscene.shape_vec, dscene.light_positions, dscene.box_lo, dscene.box_hi,
@@ -79,6 +100,9 @@ def cast_exact(dscene: DeviceScene, blackboard: Blackboard, cell_ids: wp.array, 
                 int(samples), dscene.jitter],
         outputs=[blackboard.records],
         device=dscene.device,
+        threads=dscene.threads,
+        split_axis=1,
+        sliced={"cell_ids": 0},
     )
 
 
@@ -114,7 +138,8 @@ def _no_fixed(device) -> wp.array:
 
 def launch_shade(dscene: DeviceScene, blackboard: Blackboard, radiance: wp.array, constants: tuple[float, float],
                  per_light: wp.array, shading: wp.array | None, record_tape: bool = True, fixed: wp.array | None = None):
-    """Launch the shading reduction: a row of cells per thread on the CPU, a cell on a GPU.
+    """Launch the shading reduction: a row of cells per Warp thread on the CPU (CPU threads
+    take slices of the rows), a cell on a GPU.
 
     ``constants`` is ``(scale, factor)`` (``combine_constants``). With ``fixed`` the lights'
     fixed-point sum is added to it instead of writing ``shading``."""
@@ -123,15 +148,26 @@ def launch_shade(dscene: DeviceScene, blackboard: Blackboard, radiance: wp.array
     scale, factor = constants
     if shading is None:
         shading = wp.empty(0, dtype=wp.vec3, device=dscene.device)
-    wp.launch(
+    parallel_launch(
         ks.shade,
-        dim=(nz, ny, (nx + span - 1) // span),
+        dim=(nz * ny, (nx + span - 1) // span),
         inputs=[blackboard.records, dscene.shape_vec, dscene.light_positions64,
-                radiance, dscene.light_falloff, wp.float64(scale), wp.float64(factor), span],
+                radiance, dscene.light_falloff, wp.float64(scale), wp.float64(factor), span, 0],
         outputs=[per_light, shading, _no_fixed(dscene.device) if fixed is None else fixed],
         device=dscene.device,
         record_tape=record_tape,
+        threads=dscene.threads,
+        offset="row0",
     )
+
+
+def empty_vec3(shape, device) -> wp.array:
+    """An uninitialised ``wp.vec3`` array; on the CPU a host array reused from an earlier call
+    where one is free (``warp_mas.host_buffers``: no page faults on every call)."""
+    if device.is_cpu:
+        host = host_buffers.take(tuple(shape) + (3,), np.float32, zero=False)
+        return wp.array(host, dtype=wp.vec3, device=device, copy=False)
+    return wp.empty(shape, dtype=wp.vec3, device=device)
 
 
 def shade(dscene: DeviceScene, blackboard: Blackboard, combine: str, per_light=None, shading=None, *,
@@ -146,12 +182,12 @@ def shade(dscene: DeviceScene, blackboard: Blackboard, combine: str, per_light=N
     if fixed is None and per_light is None and shading is None and dscene.n_lights == 1 and constants == (0.0, 1.0):
         # one light: its hard shading is the combined shading, so both are one array (the
         # kernel writes the same value through both names)
-        shading = wp.empty(dscene.n_cells, dtype=wp.vec3, device=dscene.device)
+        shading = empty_vec3((dscene.n_cells,), dscene.device)
         per_light = shading.reshape((1, dscene.n_cells))
     if per_light is None:
-        per_light = wp.empty((dscene.n_lights, dscene.n_cells), dtype=wp.vec3, device=dscene.device)
+        per_light = empty_vec3((dscene.n_lights, dscene.n_cells), dscene.device)
     if shading is None and fixed is None:
-        shading = wp.empty(dscene.n_cells, dtype=wp.vec3, device=dscene.device)
+        shading = empty_vec3((dscene.n_cells,), dscene.device)
     launch_shade(dscene, blackboard, dscene.light_radiance, constants, per_light, shading, fixed=fixed)
     return per_light, shading
 
@@ -162,6 +198,11 @@ def finish_fixed(fixed: wp.array, factor: float) -> wp.array:
     wp.launch(ks.finish_fixed, dim=fixed.shape[0], inputs=[fixed, wp.float64(factor)], outputs=[shading],
               device=fixed.device)
     return shading
+
+
+def bresenham_work(dscene: DeviceScene) -> int:
+    """Cells written by the last cast of every ray of ``dscene`` (its ``ray_steps``)."""
+    return int(dscene.ray_steps.numpy().sum(dtype=np.int64))
 
 
 def exact_work(dscene: DeviceScene, cell_ids: np.ndarray | None, samples: int) -> int:
@@ -260,7 +301,7 @@ def propagate_combined(dscene: DeviceScene, method: str, combine: str, samples: 
             blackboard.zero()
         cast(sub, blackboard, method, samples)
         shade(sub, blackboard, combine, per_light, constants=constants, fixed=fixed)
-        work += int(blackboard.ray_count.sum()) if method == "bresenham" else exact_work(sub, None, samples)
+        work += bresenham_work(sub) if method == "bresenham" else exact_work(sub, None, samples)
         if progress is not None:
             wp.synchronize_device(dscene.device)
             progress(n_done + min(lo + batch, dscene.n_lights), n_total)
@@ -293,7 +334,8 @@ def check_memory(scene: Scene, per_light: bool, device=None, caller: str = "prop
 
 
 def propagate(scene: Scene, method: str | None = None, combine: str | None = None, *, samples: int | None = None,
-              device=None, per_light: bool = True, progress=None, client=None) -> Result:
+              device=None, per_light: bool = True, progress=None, client=None, bounces: int | None = None,
+              cluster_theta: float | None = None, threads: int | None = None) -> Result:
     """Propagate every light through the scene and compute its shading.
 
     Parameters
@@ -323,9 +365,25 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
         has the finer controls): the same shading, bit for bit, as a local run on the same kind
         of device; ``result.blackboard`` is then None (the blackboards stay on the workers), and
         ``device`` is the device every worker uses (default: each worker's own default).
+    threads : int, optional
+        CPU threads the kernels are split over (``warp_mas.threads``); default the
+        ``WARP_MAS_THREADS`` environment variable, else every CPU this process may use. The
+        result is bit-identical for every thread count. Ignored on a GPU.
     progress : callable, optional
         ``progress(done, total)``, called as slices of the rays (or cells) finish; the launch is
         then split into about 20 slices.
+    bounces : int, optional
+        Orders of diffuse reflection from the surfaces of opaque cells (``scene.albedo``) to
+        add to the direct light (``warp_mas.interreflection``); default the scene's
+        ``[render]`` setting, else 0 (direct light only, exactly as without it). Needs
+        ``method="exact"`` and physical units: ``falloff="inverse_square"`` in 3D,
+        ``"inverse"`` (flatland) in 2D.
+    cluster_theta : float, optional
+        With bounces: how coarsely distant surfaces are grouped (the opening criterion of the
+        face tree): 0 carries the light of every face on its own (the reference, cost ~ faces
+        x cells); larger is faster and rougher. Default: 0 while faces x (faces + cells) is
+        below ``interreflection.PAIR_BUDGET``, else ``interreflection.THETA`` (0.3); the value
+        used is ``result.stats["cluster_theta"]``.
 
     Returns
     -------
@@ -345,17 +403,28 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
     if client is not None:
         from .distributed import propagate_on
 
+        if bounces or (bounces is None and scene.render.get("bounces", 0)):
+            raise ValueError(f"bounces={bounces if bounces is not None else scene.render['bounces']!r} is not "
+                             f"available with client= yet: propagate with bounces on one machine")
+
         return propagate_on(client, scene, method, combine, samples=samples, device=device, per_light=per_light,
                             progress=progress)
     method, combine, samples = resolve_settings(scene, method, combine, samples)
+    bounces = resolve_bounces(scene, method, bounces)
+    if cluster_theta is not None:
+        from .interreflection import check_theta
+
+        cluster_theta = check_theta(cluster_theta)
     if not isinstance(per_light, bool):
         raise TypeError(f"per_light must be True or False, got {per_light!r}")
+    check_threads(threads)
     if progress is not None and not callable(progress):
         raise TypeError(f"progress must be a callable progress(done, total) or None, got {progress!r}")
     check_memory(scene, per_light, device)
-    load_kernels(modules_for(method), device)  # a first run compiles here, outside stats["seconds"]
+    # a first run compiles here, outside stats["seconds"]
+    load_kernels(modules_for(method, *(["interreflection"] if bounces else [])), device)
     start = time.perf_counter()
-    dscene = DeviceScene(scene, device)
+    dscene = DeviceScene(scene, device, threads=threads)
     if not per_light:
         fixed, work = propagate_combined(dscene, method, combine, samples, progress)
         shading = finish_fixed(fixed, scene_constants(dscene, combine)[1])
@@ -363,15 +432,40 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
                         method=method, combine=combine, lights=list(scene.lights), voxel_size=scene.voxel_size,
                         origin=tuple(scene.origin), name=scene.name, samples=samples)
         result.device_shading, result.device_per_light = shading, None
-        result.stats = {"seconds": time.perf_counter() - start, "work": work, "full": True,
-                        "device": str(dscene.device)}
-        return result
-    blackboard = Blackboard(dscene.n_lights, dscene.grid, dscene.device, floating=method == "exact")
-    cast(dscene, blackboard, method, samples, progress)
-    per_light, shading = shade(dscene, blackboard, combine)
-    result = make_result(dscene, blackboard, per_light, shading, scene=scene, method=method, combine=combine,
-                         samples=samples, stats={})
-    seconds = time.perf_counter() - start
-    work = int(result.blackboard.ray_count.sum()) if method == "bresenham" else exact_work(dscene, None, samples)
-    result.stats = {"seconds": seconds, "work": work, "full": True, "device": str(dscene.device)}
+    else:
+        blackboard = Blackboard(dscene.n_lights, dscene.grid, dscene.device, floating=method == "exact")
+        cast(dscene, blackboard, method, samples, progress)
+        per_light_shading, shading = shade(dscene, blackboard, combine)
+        result = make_result(dscene, blackboard, per_light_shading, shading, scene=scene, method=method,
+                             combine=combine, samples=samples, stats={})
+        work = bresenham_work(dscene) if method == "bresenham" else exact_work(dscene, None, samples)
+    weight = 1.0 / dscene.n_lights if combine == "mean" else 1.0
+    if method == "exact":
+        result._surface_source = (scene, dscene.device, np.full(dscene.n_lights, weight, np.float32))
+    if bounces:
+        from .interreflection import add_bounces
+
+        add_bounces(result, scene, dscene, bounces, weight, theta=cluster_theta)
+    result.stats = {"seconds": time.perf_counter() - start, "work": work, "full": True, "device": str(dscene.device)}
+    if bounces:
+        result.stats["cluster_theta"] = result.cluster_theta
     return result
+
+
+def resolve_bounces(scene: Scene, method: str, bounces=None) -> int:
+    """``bounces`` (default: the scene's ``[render]`` setting, else 0), validated against the
+    method and the lights' falloff."""
+    bounces = scene.render.get("bounces", 0) if bounces is None else bounces
+    if isinstance(bounces, bool) or not isinstance(bounces, Integral):
+        raise TypeError(f"bounces must be an int, got {bounces!r}")
+    if bounces < 0:
+        raise ValueError(f"bounces must be >= 0, got {bounces!r}")
+    if bounces == 0:
+        return 0
+    if method != "exact":
+        raise ValueError(f"bounces={bounces!r} needs method='exact' (diffuse reflection is carried with exact "
+                         f"transmittance); got method={method!r}")
+    from .interreflection import check_bounces, check_physical
+
+    check_physical(scene.lights, scene.ndim, f"bounces={bounces!r}")
+    return check_bounces(bounces)

@@ -9,6 +9,9 @@ Layout (see ``docs/exr-layout.md`` for the measurements behind it):
 * **3D** results: a multi-part file with one part per z-slice, named ``slice0000``,
   ``slice0001``, ... in increasing ``z``; each part holds the same channels as a 2D file for
   its ``(ny, nx)`` slice, and the integer attribute ``warpmas_slice``.
+* With diffuse interreflection (``propagate(..., bounces=N)``, ``N >= 1``) every part also
+  holds the layers ``direct`` and ``indirect`` (``direct.R`` ...): the direct light and the
+  reflected light, which add up to the default layer; ``warpmas_bounces`` says ``N``.
 
 Every part carries the metadata as header attributes named ``warpmas_*``: ints and strings as
 they are, the shape as a V2i/V3i, the origin as a V2d/V3d (exact doubles), and the voxel size and
@@ -83,6 +86,9 @@ class ExrData:
     shading: np.ndarray
     per_light: np.ndarray | None
     metadata: dict = field(default_factory=dict)
+    #: the ``direct`` and ``indirect`` layers (files of results with bounces), else None
+    direct: np.ndarray | None = None
+    indirect: np.ndarray | None = None
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -231,8 +237,27 @@ def _pixels(array: np.ndarray, half: bool) -> np.ndarray:
     return np.ascontiguousarray(array, dtype=np.float32)
 
 
-def _channels(shading: np.ndarray, per_light: np.ndarray | None, half: bool) -> dict:
+#: The layers of a result with bounces, and the Result attributes they come from.
+BOUNCE_LAYERS = {"direct": "direct_shading", "indirect": "indirect_shading"}
+
+
+def _bounce_layers(result, shape: tuple[int, ...]) -> dict | None:
+    """``{"direct": ..., "indirect": ...}`` for a result with bounces, else None."""
+    if not getattr(result, "bounces", 0):
+        return None
+    out = {}
+    for layer, attr in BOUNCE_LAYERS.items():
+        value = np.asarray(getattr(result, attr))
+        if value.shape != shape:
+            raise ValueError(f"result.{attr} must have shape {shape}, got {value.shape}")
+        out[layer] = np.ascontiguousarray(value, dtype=np.float32)
+    return out
+
+
+def _channels(shading: np.ndarray, per_light: np.ndarray | None, half: bool, extra: dict | None = None) -> dict:
     channels = {"RGB": _pixels(shading, half)}
+    for name, value in (extra or {}).items():
+        channels[name] = _pixels(value, half)
     if per_light is not None:
         width = max(3, len(str(per_light.shape[0] - 1)))
         for k in range(per_light.shape[0]):
@@ -290,19 +315,23 @@ def write_exr(path, result, *, per_light: bool | None = None, half: bool = False
     shading = _shading_array(result)
     grid = shading.shape[:-1]
     layers = _per_light_array(result, shading.shape) if per_light else None
+    bounced = _bounce_layers(result, shading.shape)
     meta = _metadata(result, grid, None if layers is None else layers.shape[0])
+    if bounced is not None:
+        meta["bounces"] = int(result.bounces)
 
     if len(grid) == 2:
         meta["layout"] = "single"
         attrs = _header_attributes(meta)
-        exr = OpenEXR.File(_part_header(attrs, compression), _channels(shading, layers, half))
+        exr = OpenEXR.File(_part_header(attrs, compression), _channels(shading, layers, half, bounced))
     else:
         meta["layout"] = "slices"
         attrs = _header_attributes(meta)
         width = max(4, len(str(grid[0] - 1)))
         parts = []
         for z in range(grid[0]):
-            channels = _channels(shading[z], None if layers is None else layers[:, z], half)
+            channels = _channels(shading[z], None if layers is None else layers[:, z], half,
+                                 None if bounced is None else {k: v[z] for k, v in bounced.items()})
             header = _part_header(attrs, compression, {PREFIX + "slice": z})
             parts.append(OpenEXR.Part(header, channels, f"slice{z:0{width}d}"))
         exr = OpenEXR.File(parts)
@@ -549,11 +578,13 @@ def read_exr(path) -> ExrData:
     sliced = meta.get("ndim") == 3 or (len(parts) > 1 and all(SLICE_PART.match(n) for n in names))
     if sliced:
         order = _slice_order(path, parts, names)
-        read = [_layers(_channels_of(path, parts[k], f"part {names[k]!r}"), f"part {names[k]!r}", path)
-                for k in order]
+        channels = [_channels_of(path, parts[k], f"part {names[k]!r}") for k in order]
+        read = [_layers(c, f"part {names[k]!r}", path) for c, k in zip(channels, order)]
         shapes = {r[0].shape for r in read}
         if len(shapes) != 1:
             raise ExrFileError(path, f"the slices have different sizes {sorted(shapes)}")
+        bounce = {name: np.stack([_bounce_layer(c, name) for c in channels])
+                  for name in BOUNCE_LAYERS if name in channels[0]}
         shading = np.ascontiguousarray(np.stack([r[0] for r in read]))
         counts = {len(r[1]) for r in read}
         if len(counts) != 1:
@@ -568,7 +599,9 @@ def read_exr(path) -> ExrData:
                                      f"cannot tell which holds the shading")
         if meta.get("ndim", 2) != 2:  # pragma: no cover - ndim 3 is read as slices above
             raise ExrFileError(path, f"metadata says ndim = {meta['ndim']} but the file is one 2D image")
-        rgb, layers, half = _layers(_channels_of(path, parts[0], "the image"), "the image", path)
+        channels = _channels_of(path, parts[0], "the image")
+        rgb, layers, half = _layers(channels, "the image", path)
+        bounce = {name: _bounce_layer(channels, name) for name in BOUNCE_LAYERS if name in channels}
         shading = np.ascontiguousarray(rgb)
         per_light = np.ascontiguousarray(np.stack(layers)) if layers else None
         meta.setdefault("layout", "single")
@@ -582,4 +615,9 @@ def read_exr(path) -> ExrData:
     lists = [k for k in ("light_positions", "light_colors", "light_intensities", "light_falloffs") if k in meta]
     if "n_lights" in meta and any(len(meta[k]) != meta["n_lights"] for k in lists):
         raise ExrFileError(path, f"metadata light lists do not all hold n_lights = {meta['n_lights']} entries")
-    return ExrData(shading=shading, per_light=per_light, metadata=meta)
+    return ExrData(shading=shading, per_light=per_light, metadata=meta,
+                   direct=bounce.get("direct"), indirect=bounce.get("indirect"))
+
+
+def _bounce_layer(channels: dict, name: str) -> np.ndarray:
+    return np.ascontiguousarray(channels[name].pixels[..., :3], dtype=np.float32)

@@ -35,7 +35,7 @@ from typing import Any
 import warp as wp
 
 from .bresenham import bresenham_start, bresenham_step, cell_index
-from .records import mean_transmittance, record_count, record_sum, vec4d
+from .records import mean_transmittance, record_count, record_sum, vec4d, vec4l
 from .exact import cell_of, optical_depth, sample_point
 from .walk import step_axis, step_cross, step_end, walk_begin, walk_misses
 from .shading import MIN_DISTANCE, falloff_factor
@@ -162,16 +162,19 @@ def shade_adjoint(
     per_light_grad: wp.array2d(dtype=wp.vec3),
     has_per_light: int,
     chunk: int,
+    b0: int,
     value_grad: wp.array2d(dtype=wp.vec3),
     radiance_grad: wp.array(dtype=wp.vec3),
     position_grad: wp.array(dtype=wp.vec3),
 ):
-    """Adjoint of ``shading.shade`` for launch index ``(l, b)``: cells ``[b*chunk, (b+1)*chunk)``.
+    """Adjoint of ``shading.shade`` for launch index ``(l, i)``: cells ``[b*chunk, (b+1)*chunk)``
+    of block ``b = b0 + i`` (CPU threads take slices of the blocks).
 
     Writes ``value_grad[l, c]`` (the cotangent ``g`` of one recorded transmittance) and adds the
     gradients of the light's radiance and (falloff term) position. float64 inside, as ``shade``.
     """
-    l, b = wp.tid()
+    l, i = wp.tid()
+    b = b0 + i
     n = shading_grad.shape[0]
     start = b * chunk
     stop = wp.min(start + chunk, n)
@@ -494,3 +497,9 @@ def adam_logits(
     m[i] = new_m
     v[i] = new_v
     absorption[c] = new_a
+
+
+# Both record formats instantiated at import, so that no launch (from several CPU threads at
+# once, warp_mas.threads) creates an overload of a generic kernel.
+for _records in (vec4l, vec4d):
+    wp.overload(shade_adjoint, {"records": wp.array2d(dtype=_records)})

@@ -17,7 +17,7 @@ from typing import Any
 
 import warp as wp
 
-from .records import mean_transmittance, vec4l
+from .records import mean_transmittance, vec4l, vec4d
 
 
 def row_span(device, nx: int) -> int:
@@ -117,14 +117,18 @@ def shade(
     scale: wp.float64,
     factor: wp.float64,
     span: int,
+    row0: int,
     per_light: wp.array2d(dtype=wp.vec3),
     shading: wp.array(dtype=wp.vec3),
     fixed: wp.array(dtype=vec3l),
 ):
     """Every light's hard shading and their combination, for the ``span`` cells of row
-    ``(z, y)`` from ``x = k * span`` (a launch over ``(nz, ny, ceil(nx / span))``). A whole row
-    per thread keeps the CPU's per-thread cost small; one cell per thread suits a GPU."""
-    z, y, k = wp.tid()
+    ``row0 + i`` (row ``z * ny + y``) from ``x = k * span`` (a launch over
+    ``(nz * ny, ceil(nx / span))``; ``row0`` lets CPU threads take slices of the rows). A whole
+    row per thread keeps the CPU's per-thread cost small; one cell per thread suits a GPU."""
+    i, k = wp.tid()
+    z = (row0 + i) / shape[1]
+    y = (row0 + i) % shape[1]
     for x in range(k * span, wp.min((k + 1) * span, shape[2])):
         shade_cell(records, shape, z, y, x, light_positions, light_radiance, light_falloff,
                    scale, factor, per_light, shading, fixed)
@@ -135,3 +139,9 @@ def finish_fixed(fixed: wp.array(dtype=vec3l), factor: wp.float64, shading: wp.a
     """The shading of fixed-point totals summed over batches of lights."""
     c = wp.tid()
     shading[c] = from_fixed(fixed[c], factor)
+
+
+# Both record formats instantiated at import, so that no launch (from several CPU threads at
+# once, warp_mas.threads) creates an overload of a generic kernel.
+for _records in (vec4l, vec4d):
+    wp.overload(shade, {"records": wp.array2d(dtype=_records)})

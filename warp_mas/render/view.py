@@ -18,6 +18,11 @@ the exact length ``l`` of the ray inside it; a cell the ray only touches at an e
   and ``l`` the unit direction from the hit point to the mean of the light positions, plus a
   constant, unshadowed fill light: ``level`` is the mean shading (RGB) of the cells that are not
   surfaces, so the fill follows the scene's light units and faces in shadow stay readable.
+  When the scene has an ``albedo`` and the result a ``surface_irradiance`` (method ``"exact"``
+  with physical falloff, any number of bounces), the hit face shows its own light instead:
+  ``albedo * E`` (``pi`` times its Lambertian outgoing radiance), with ``E`` the irradiance on
+  that face, direct plus reflected, so walls tint what they light (colour bleeding); the
+  ambient fill is added as before.
 * *semi-opaque* (anything else): an absorbing, lit medium. Extinction per channel
   ``sigma = -ln(1 - a)`` (a huge finite value for a channel with ``a = 1``), segment
   transmittance ``T_seg = exp(-sigma * l)``. Its scattering is grey: ``sigma_s = albedo *
@@ -51,6 +56,7 @@ from ..device_scene import absorbing_box
 from ..kernels.walk import step_axis, step_cross, step_end, walk_begin, walk_misses
 from ..result import Result
 from ..scene import Scene
+from ..threads import check_threads, parallel_launch, resolve_threads
 from .camera import Camera
 from .image import ViewImage
 
@@ -127,6 +133,8 @@ def inside(c0: int, c1: int, c2: int, shape: wp.vec3i) -> bool:
 def render_view_kernel(
     absorption: wp.array3d(dtype=wp.vec3),
     shading: wp.array3d(dtype=wp.vec3),
+    exitance: wp.array4d(dtype=wp.vec3),
+    use_exitance: int,
     box_lo: wp.vec3i,
     box_hi: wp.vec3i,
     eye: wp.vec3,
@@ -149,9 +157,12 @@ def render_view_kernel(
     sample: int,
     n_samples: int,
     seed: int,
+    row0: int,
     image: wp.array2d(dtype=wp.vec3),
 ):
-    row, col = wp.tid()
+    # launch index (i, col) renders image row row0 + i (CPU threads take slices of the rows)
+    i, col = wp.tid()
+    row = row0 + i
     h = image.shape[0]
     w = image.shape[1]
     jitter = pixel_offset(row, col, w, sample, n_samples, seed)
@@ -206,7 +217,17 @@ def render_view_kernel(
                         ndl = float(0.0)
                         if wp.length(to_light) > 0.0:
                             ndl = wp.max(wp.dot(n, wp.normalize(to_light)), 0.0)
-                        radiance += wp.cw_mul(trans, wp.cw_mul(colors[c0, c1, c2], s * ndl + ambient))
+                        lit = s * ndl
+                        if use_exitance == 1 and hit_axis >= 0 and inside(f0, f1, f2, shape):
+                            # face index: axis order, minus side then plus side
+                            face = 2 * hit_axis
+                            if walk.step[hit_axis] < 0:
+                                face = face + 1
+                            lit = wp.vec3(exitance[face, c0, c1, c2])
+                            # the face's outgoing radiance times pi (albedo * E) already holds its colour
+                            radiance += wp.cw_mul(trans, lit + wp.cw_mul(colors[c0, c1, c2], ambient))
+                        else:
+                            radiance += wp.cw_mul(trans, wp.cw_mul(colors[c0, c1, c2], lit + ambient))
                         trans = wp.vec3(0.0)
                         break
                     # Semi-opaque medium: exact emission-absorption over the segment.
@@ -342,6 +363,19 @@ def check_view_memory(camera: Camera, device=None) -> None:
             "use a smaller Camera.size (camera.size in the scene file)", device=device)
 
 
+def _exitance_of(scene: Scene, result) -> np.ndarray | None:
+    """``albedo * surface_irradiance`` per face ``(6, nz, ny, nx, 3)``, or None when the scene
+    has no albedo or the result no surface irradiance (a shading array, Bresenham, falloff
+    without physical units)."""
+    if getattr(scene, "albedo", None) is None or not isinstance(result, Result):
+        return None
+    try:
+        irradiance = result.surface_irradiance
+    except ValueError:
+        return None
+    return np.ascontiguousarray(irradiance * scene.albedo[None], dtype=np.float32)
+
+
 class ViewRenderer:
     """A 3D scene and its shading uploaded to a device once, for rendering many views.
 
@@ -350,8 +384,11 @@ class ViewRenderer:
     shading without uploading it again. Arguments as in ``render_view``.
     """
 
-    def __init__(self, scene: Scene, result, *, opaque_threshold: float = 1.0, colors="material", device=None):
+    def __init__(self, scene: Scene, result, *, opaque_threshold: float = 1.0, colors="material", device=None,
+                 threads=None):
         _check_scene(scene)
+        #: CPU threads the render kernel is split over (``warp_mas.threads``).
+        self.threads = resolve_threads(threads)
         shading = _shading_of(scene, result)
         cell_colors = _colors_of(scene, colors)
         self.opaque_threshold = _check_threshold(opaque_threshold)
@@ -368,6 +405,11 @@ class ViewRenderer:
         self.absorption = wp.array(scene.absorption, dtype=wp.vec3, device=self.device)
         self.shading = wp.array(shading, dtype=wp.vec3, device=self.device)
         self.colors = wp.array(cell_colors, dtype=wp.vec3, device=self.device)
+        exitance = _exitance_of(scene, result)
+        self.use_exitance = int(exitance is not None)
+        if exitance is None:
+            exitance = np.zeros((1, 1, 1, 1, 3), np.float32)
+        self.exitance = wp.array(exitance, dtype=wp.vec3, device=self.device)
 
     def launch(self, camera: Camera, image: wp.array, *, background="sky", exposure: float = 1.0,
                ambient: float = 0.1, albedo: float = 0.5, samples: int = DEFAULT_SAMPLES) -> wp.array:
@@ -382,19 +424,22 @@ class ViewRenderer:
         forward, right, up = camera.basis()
         image.zero_()
         for sample in range(samples):
-            wp.launch(
+            parallel_launch(
                 render_view_kernel,
                 dim=camera.size,
                 inputs=[
-                    self.absorption, self.shading, wp.vec3i(*self.box_lo), wp.vec3i(*self.box_hi),
+                    self.absorption, self.shading, self.exitance, self.use_exitance,
+                    wp.vec3i(*self.box_lo), wp.vec3i(*self.box_hi),
                     wp.vec3(*camera.position), wp.vec3(*forward), wp.vec3(*right), wp.vec3(*up),
                     float(np.tan(np.radians(camera.fov_deg) * 0.5)), float(camera.aspect), wp.vec3(*self.light),
                     self.opaque_threshold, wp.vec3(*(ambient * self.level)), albedo, exposure,
                     bg_mode, wp.vec3(*bg_flat), wp.vec3(*SKY_ZENITH), wp.vec3(*SKY_HORIZON), wp.vec3(*SKY_GROUND),
-                    self.colors, sample, samples, JITTER_SEED,
+                    self.colors, sample, samples, JITTER_SEED, 0,
                 ],
                 outputs=[image],
                 device=self.device,
+                threads=self.threads,
+                offset="row0",
             )
         return image
 
@@ -426,6 +471,7 @@ def render_view(
     colors="material",
     samples: int = DEFAULT_SAMPLES,
     device=None,
+    threads: int | None = None,
 ) -> np.ndarray:
     """Render a camera view of a 3D scene lit by its propagated shading.
 
@@ -461,6 +507,9 @@ def render_view(
         (anti-aliasing); 1 is one ray through the pixel centre.
     device : str, optional
         Warp device; default Warp's default device.
+    threads : int, optional
+        CPU threads the render is split over (by image rows); default ``WARP_MAS_THREADS``,
+        else every CPU this process may use. The image is the same for every thread count.
 
     Returns
     -------
@@ -481,6 +530,8 @@ def render_view(
     _check_samples(samples)
     _background(background)
     check_view_memory(camera, device)
-    renderer = ViewRenderer(scene, result, opaque_threshold=opaque_threshold, colors=colors, device=device)
+    check_threads(threads)
+    renderer = ViewRenderer(scene, result, opaque_threshold=opaque_threshold, colors=colors, device=device,
+                            threads=threads)
     return renderer.render(camera, background=background, exposure=exposure, ambient=ambient, albedo=albedo,
                            samples=samples)
