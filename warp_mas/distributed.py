@@ -160,7 +160,7 @@ def _light_task(scene, lo: int, hi: int, method: str, combine: str, samples: int
     dscene = _device_scene(scene, device, method)
     sub = dscene.light_subset(lo, hi)
     if per_light:
-        board = Blackboard(sub.n_lights, sub.grid, sub.device)
+        board = Blackboard(sub.n_lights, sub.grid, sub.device, floating=method == "exact")
         cast(sub, board, method, samples)
         fixed = wp.zeros(sub.n_cells, dtype=vec3l, device=sub.device)
         lights, _ = shade(sub, board, combine, constants=constants, fixed=fixed)

@@ -17,10 +17,12 @@ import warp as wp
 from . import host_buffers
 from .blackboard import Blackboard
 from .device_scene import DeviceScene
+from .limits import check_record_limits, check_shading_range
 from .kernels import bresenham as kb
 from .kernels import exact as ke
 from .kernels import shading as ks
 from .kernel_cache import load_kernels, modules_for
+from .kernels.records import vec4d
 from .result import Result
 from .scene import Scene
 from .orthants import NO_SPLIT, cast_in_groups
@@ -47,6 +49,8 @@ def resolve_settings(scene: Scene, method=None, combine=None, samples=None) -> t
         raise ValueError(f"samples must be >= 1, got {samples!r}")
     if method == "bresenham" and samples != 1:
         raise ValueError(f"samples applies to method='exact' only; got samples={samples!r} with method='bresenham'")
+    check_record_limits(scene.shape, method, int(samples))
+    check_shading_range(scene.lights, combine)
     return method, combine, int(samples)
 
 
@@ -82,7 +86,10 @@ def cast_bresenham(dscene: DeviceScene, blackboard: Blackboard, ray_ids: wp.arra
 
 
 def cast_exact(dscene: DeviceScene, blackboard: Blackboard, cell_ids: wp.array, samples: int):
-    """Compute (overwrite) the blackboard entries of the cells ``cell_ids`` for every light."""
+    """Compute (overwrite) the blackboard entries of the cells ``cell_ids`` for every light
+    (``blackboard`` must hold float64 records: ``Blackboard(..., floating=True)``)."""
+    if blackboard.records.dtype != vec4d:
+        raise TypeError("cast_exact writes float64 records: the blackboard must be Blackboard(..., floating=True)")
     if cell_ids.shape[0] == 0:
         return
     parallel_launch(  # a gather: CPU threads take slices of the cells
@@ -283,12 +290,12 @@ def propagate_combined(dscene: DeviceScene, method: str, combine: str, samples: 
     _ = dscene.transmission if method == "bresenham" else (dscene.extinction, dscene.bricks)  # shared by batches
     fixed = wp.zeros(dscene.n_cells, dtype=ks.vec3l, device=dscene.device)
     per_light = wp.empty((batch, dscene.n_cells), dtype=wp.vec3, device=dscene.device)
-    blackboard = Blackboard(batch, dscene.grid, dscene.device)
+    blackboard = Blackboard(batch, dscene.grid, dscene.device, floating=method == "exact")
     work = 0
     for lo in range(0, dscene.n_lights, batch):
         sub = dscene.light_subset(lo, min(lo + batch, dscene.n_lights))
         if sub.n_lights != blackboard.n_lights:
-            blackboard = Blackboard(sub.n_lights, dscene.grid, dscene.device)
+            blackboard = Blackboard(sub.n_lights, dscene.grid, dscene.device, floating=method == "exact")
             per_light = per_light[: sub.n_lights]
         else:
             blackboard.zero()
@@ -426,7 +433,7 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
                         origin=tuple(scene.origin), name=scene.name, samples=samples)
         result.device_shading, result.device_per_light = shading, None
     else:
-        blackboard = Blackboard(dscene.n_lights, dscene.grid, dscene.device)
+        blackboard = Blackboard(dscene.n_lights, dscene.grid, dscene.device, floating=method == "exact")
         cast(dscene, blackboard, method, samples, progress)
         per_light_shading, shading = shade(dscene, blackboard, combine)
         result = make_result(dscene, blackboard, per_light_shading, shading, scene=scene, method=method,

@@ -26,10 +26,12 @@ Why the tests are conservative:
   re-shade.
 """
 
+from typing import Any
+
 import warp as wp
 
 from .bresenham import bresenham_start, bresenham_step, cell_index
-from .records import to_record, vec4l
+from .records import to_record, vec4l, vec4d
 from .exact import clip_to_box
 from .shading import shade_cell, vec3l
 
@@ -246,7 +248,7 @@ def fill_uint8(ids: wp.array(dtype=wp.int32), value: wp.uint8, out: wp.array(dty
 
 
 @wp.kernel(enable_backward=False)
-def sum_counts(records: wp.array2d(dtype=vec4l), per_thread: int, block_stride: int, item_stride: int,
+def sum_counts(records: wp.array2d(dtype=Any), per_thread: int, block_stride: int, item_stride: int,
                total: wp.array(dtype=wp.int64)):
     """``total[0] +=`` the sum of the records' counts. Thread ``(l, t)`` sums ``per_thread`` entries of row ``l``,
     ``t * block_stride + i * item_stride``: contiguous blocks on the CPU (``item_stride = 1``),
@@ -257,13 +259,13 @@ def sum_counts(records: wp.array2d(dtype=vec4l), per_thread: int, block_stride: 
     for i in range(per_thread):
         c = t * block_stride + i * item_stride
         if c < n:
-            s += records[l, c][3]
+            s += wp.int64(records[l, c][3])
     wp.atomic_add(total, 0, s)
 
 
 @wp.kernel(enable_backward=False)
 def shade_window(
-    records: wp.array2d(dtype=vec4l),
+    records: wp.array2d(dtype=Any),
     shape: wp.vec3i,
     window_lo: wp.vec3i,
     window_shape: wp.vec3i,
@@ -286,3 +288,10 @@ def shade_window(
     x = window_lo[2] + k % window_shape[2]
     shade_cell(records, shape, z, y, x, light_positions, light_radiance, light_falloff,
                scale, factor, per_light, shading, fixed)
+
+
+# Both record formats instantiated at import, so that no launch (from several CPU threads at
+# once, warp_mas.threads) creates an overload of a generic kernel.
+for _records in (vec4l, vec4d):
+    wp.overload(sum_counts, {"records": wp.array2d(dtype=_records)})
+    wp.overload(shade_window, {"records": wp.array2d(dtype=_records)})

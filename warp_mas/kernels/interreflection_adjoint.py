@@ -15,64 +15,34 @@ adjoint agree pair by pair.
 
 import warp as wp
 
-from .exact import axis_step, cell_in_box, clip_to_box
+from .walk import step_axis, step_cross, step_end, walk_begin, walk_misses
 from .interreflection import LIFT, projected_solid_angle, solid_angle, spread, transmittance
 
 
 @wp.func
 def deposit_depth(grad_sigma: wp.array(dtype=wp.vec3), shape: wp.vec3i, p: wp.vec3, q: wp.vec3, coef: wp.vec3):
-    """``grad_sigma[cell] += coef * l(cell)`` for every cell the segment ``p -> q`` crosses."""
+    """``grad_sigma[cell] += coef * l(cell)`` for every cell the segment ``p -> q`` crosses with
+    ``l > 0`` (the exact march's walk, ``kernels.walk``)."""
     d = q - p
-    lo = wp.vec3i(0, 0, 0)
-    span = clip_to_box(p, d, wp.vec3(0.0), wp.vec3(float(shape[0]), float(shape[1]), float(shape[2])))
-    if span[0] >= span[1]:
+    w = walk_begin(p, d, 1.0, wp.vec3i(0, 0, 0), shape)
+    if walk_misses(w):
         return
-    start = cell_in_box(p + d * span[0], lo, shape)
-    end = cell_in_box(p + d * span[1], lo, shape)
-    c0 = start[0]
-    c1 = start[1]
-    c2 = start[2]
-    s0, tm0, td0 = axis_step(p[0], d[0], c0)
-    s1, tm1, td1 = axis_step(p[1], d[1], c1)
-    s2, tm2, td2 = axis_step(p[2], d[2], c2)
-    r0 = wp.abs(end[0] - c0)
-    r1 = wp.abs(end[1] - c1)
-    r2 = wp.abs(end[2] - c2)
-    if r0 == 0:
-        tm0 = 1.0e30
-    if r1 == 0:
-        tm1 = 1.0e30
-    if r2 == 0:
-        tm2 = 1.0e30
     length = wp.length(d)
-    t = span[0]
-    while r0 + r1 + r2 > 0:
-        idx = (c0 * shape[1] + c1) * shape[2] + c2
-        if tm0 < tm1 and tm0 < tm2:
-            wp.atomic_add(grad_sigma, idx, coef * (wp.max(tm0 - t, 0.0) * length))
-            t = tm0
-            c0 += s0
-            r0 -= 1
-            tm0 += td0
-            if r0 == 0:
-                tm0 = 1.0e30
-        elif tm1 < tm2:
-            wp.atomic_add(grad_sigma, idx, coef * (wp.max(tm1 - t, 0.0) * length))
-            t = tm1
-            c1 += s1
-            r1 -= 1
-            tm1 += td1
-            if r1 == 0:
-                tm1 = 1.0e30
+    cell = w.cell
+    left = w.left
+    nxt = w.next
+    t = w.t
+    going = int(1)
+    while going != 0:
+        axis = step_axis(left, nxt)
+        t_next = step_end(nxt, axis, t, w.t_end)
+        if t_next > t:
+            wp.atomic_add(grad_sigma, (cell[0] * shape[1] + cell[1]) * shape[2] + cell[2], coef * ((t_next - t) * length))
+        t = t_next
+        if axis < 0:
+            going = 0
         else:
-            wp.atomic_add(grad_sigma, idx, coef * (wp.max(tm2 - t, 0.0) * length))
-            t = tm2
-            c2 += s2
-            r2 -= 1
-            tm2 += td2
-            if r2 == 0:
-                tm2 = 1.0e30
-    wp.atomic_add(grad_sigma, (c0 * shape[1] + c1) * shape[2] + c2, coef * (wp.max(span[1] - t, 0.0) * length))
+            cell, left, nxt = step_cross(p, d, w.step, cell, left, nxt, axis)
 
 
 @wp.kernel(enable_backward=False)

@@ -13,9 +13,11 @@ a power of two chosen from all the scene's lights (``warp_mas.propagate.combine_
 that no sum can overflow; what is lost is below ``2**-61`` times the brightest possible sum.
 """
 
+from typing import Any
+
 import warp as wp
 
-from .records import mean_transmittance, vec4l
+from .records import mean_transmittance, vec4l, vec4d
 
 
 def row_span(device, nx: int) -> int:
@@ -63,7 +65,7 @@ def falloff_factor(code: int, p: wp.vec3d, q: wp.vec3d) -> wp.float64:
 
 @wp.func
 def shade_cell(
-    records: wp.array2d(dtype=vec4l),
+    records: wp.array2d(dtype=Any),
     shape: wp.vec3i,
     z: int,
     y: int,
@@ -107,7 +109,7 @@ def shade_cell(
 
 @wp.kernel(enable_backward=False)
 def shade(
-    records: wp.array2d(dtype=vec4l),
+    records: wp.array2d(dtype=Any),
     shape: wp.vec3i,
     light_positions: wp.array(dtype=wp.vec3d),
     light_radiance: wp.array(dtype=wp.vec3),
@@ -137,3 +139,9 @@ def finish_fixed(fixed: wp.array(dtype=vec3l), factor: wp.float64, shading: wp.a
     """The shading of fixed-point totals summed over batches of lights."""
     c = wp.tid()
     shading[c] = from_fixed(fixed[c], factor)
+
+
+# Both record formats instantiated at import, so that no launch (from several CPU threads at
+# once, warp_mas.threads) creates an overload of a generic kernel.
+for _records in (vec4l, vec4d):
+    wp.overload(shade, {"records": wp.array2d(dtype=_records)})
