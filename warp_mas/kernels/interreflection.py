@@ -124,6 +124,22 @@ def transmittance(sigma: wp.array(dtype=wp.vec3), shape: wp.vec3i, box_lo: wp.ve
     return wp.vec3(wp.exp(-tau[0]), wp.exp(-tau[1]), wp.exp(-tau[2]))
 
 
+@wp.func
+def light_on_face(sigma: wp.array(dtype=wp.vec3), shape: wp.vec3i, box_lo: wp.vec3i, box_hi: wp.vec3i,
+                  bricks: wp.array(dtype=wp.uint8), light: wp.vec3, radiance: wp.vec3, c: wp.vec3, n: wp.vec3,
+                  mask: wp.vec3, power: int) -> wp.vec3:
+    """A point light's irradiance ``I T cos / r**power`` on the face at ``c`` facing ``n``, with
+    the transmittance to the point lifted ``LIFT`` off the face (0 behind the face). Shared by
+    ``light_to_faces`` and its adjoint."""
+    d = light - c
+    r = wp.length(d)
+    cos_r = wp.dot(n, d) / wp.max(r, 1.0e-12)
+    if cos_r > 0.0:
+        t = transmittance(sigma, shape, box_lo, box_hi, bricks, light, c + n * LIFT)
+        return wp.cw_mul(wp.cw_mul(radiance, t), mask) * (cos_r * spread(r, power))
+    return wp.vec3(0.0)
+
+
 @wp.kernel(enable_backward=False)
 def light_to_faces(
     sigma: wp.array(dtype=wp.vec3),
@@ -141,16 +157,8 @@ def light_to_faces(
 ):
     """Direct irradiance ``I T cos / r**power`` from light ``l`` on face ``f`` (launch ``(l, f)``)."""
     l, f = wp.tid()
-    c = centres[f]
-    n = normals[f]
-    d = light_positions[l] - c
-    r = wp.length(d)
-    cos_r = wp.dot(n, d) / wp.max(r, 1.0e-12)
-    value = wp.vec3(0.0)
-    if cos_r > 0.0:
-        t = transmittance(sigma, shape, box_lo, box_hi, bricks, light_positions[l], c + n * LIFT)
-        value = wp.cw_mul(wp.cw_mul(light_radiance[l], t), masks[f]) * (cos_r * spread(r, power))
-    irradiance[l, f] = value
+    irradiance[l, f] = light_on_face(sigma, shape, box_lo, box_hi, bricks, light_positions[l], light_radiance[l],
+                                     centres[f], normals[f], masks[f], power)
 
 
 @wp.struct

@@ -16,7 +16,7 @@ adjoint agree pair by pair.
 import warp as wp
 
 from .walk import step_axis, step_cross, step_end, walk_begin, walk_misses
-from .interreflection import LIFT, projected_solid_angle, solid_angle, spread, transmittance
+from .interreflection import LIFT, light_on_face, projected_solid_angle, solid_angle, spread, transmittance
 
 
 @wp.func
@@ -65,15 +65,11 @@ def light_to_faces_adjoint(
     l, f = wp.tid()
     c = centres[f]
     n = normals[f]
-    d = light_positions[l] - c
-    r = wp.length(d)
-    cos_r = wp.dot(n, d) / wp.max(r, 1.0e-12)
-    if cos_r > 0.0:
-        q = c + n * LIFT
-        t = transmittance(sigma, shape, box_lo, box_hi, bricks, light_positions[l], q)
-        value = wp.cw_mul(wp.cw_mul(light_radiance[l], t), masks[f]) * (cos_r * spread(r, power))
+    if wp.dot(n, light_positions[l] - c) > 0.0:  # the face sees the light (else its value is 0)
+        value = light_on_face(sigma, shape, box_lo, box_hi, bricks, light_positions[l], light_radiance[l], c, n,
+                              masks[f], power)
         coef = -wp.cw_mul(grad_irradiance[l, f], value)
-        deposit_depth(grad_sigma, shape, light_positions[l], q, coef)
+        deposit_depth(grad_sigma, shape, light_positions[l], c + n * LIFT, coef)
 
 
 @wp.kernel(enable_backward=False)
