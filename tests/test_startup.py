@@ -98,6 +98,27 @@ def test_asking_for_cuda_keeps_the_notice(tmp_path):
     assert DRIVER_NOTICE in done.stderr and "warp-mas: error:" in done.stderr
 
 
+def test_default_device_runs_are_quiet(tmp_path):
+    """The README's first command names no --device: on a CPU-only machine neither the CLI nor
+    the library (whose memory check asks Warp about the default device before propagating)
+    prints the CUDA driver notice, and the CLI prints no Warp banner."""
+    import warp as wp
+
+    if wp.is_cuda_available():
+        pytest.skip("a CUDA device is present: the default device is a GPU")
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    cli = subprocess.run([sys.executable, "-m", "warp_mas", "render", str(SCENES / "paper_fig08_rays16.toml"),
+                          "-o", str(tmp_path / "out")], capture_output=True, text=True, env=env, timeout=600)
+    assert cli.returncode == 0, cli.stderr
+    assert DRIVER_NOTICE not in cli.stdout + cli.stderr and "Warp 1." not in cli.stdout + cli.stderr
+    script = ("import numpy as np, warp_mas as wm\n"
+              "s = wm.Scene(np.zeros((8, 8, 3), np.float32), [wm.PointLight((1.5, 1.5))])\n"
+              "print(wm.propagate(s).shading.max())\n")
+    lib = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=600)
+    assert lib.returncode == 0, lib.stderr
+    assert DRIVER_NOTICE not in lib.stdout + lib.stderr
+
+
 # -- compiling -----------------------------------------------------------------------------------
 
 

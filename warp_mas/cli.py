@@ -136,15 +136,17 @@ def _check_outdir(outdir: str) -> Path:
 
 
 def _check_device(name):
-    """The Warp device named by --device, or a one-line error listing the devices there are."""
-    if name is None:
-        return None
+    """Start Warp quietly (no banner; the CUDA driver notice only when a CUDA device is asked
+    for), before any check that asks Warp about devices; then the Warp device named by
+    --device (None: Warp's default), or a one-line error listing the devices there are."""
     import warp as wp
 
     from .quiet import init_warp, quiet_warp
 
-    quiet_warp()  # no banner
-    init_warp(name)  # the CUDA driver notice only when a CUDA device is asked for
+    quiet_warp()
+    init_warp(name)
+    if name is None:
+        return None
 
     try:
         return str(wp.get_device(name))

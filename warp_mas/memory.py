@@ -96,6 +96,9 @@ def _device_available(device) -> int | None:
         return None
     import warp as wp
 
+    from .quiet import init_warp
+
+    init_warp(device)  # asking Warp for a device starts it: without the CUDA driver notice on a CPU
     try:
         dev = wp.get_device(device)
     except (ValueError, RuntimeError):
