@@ -19,10 +19,10 @@ A task sets ``WARP_MAS_THREADS=1`` unless the worker's environment sets it: one 
 CPU thread, so that ``n_workers * threads_per_worker`` tasks share the cores without
 oversubscribing them.
 
-Faults: the tasks are pure (their result depends on their arguments only; an animation task's
-files are written under a name of its own and published by the client once every task has
-succeeded), so when a worker dies the scheduler runs its tasks again elsewhere and each batch
-of lights still enters the reduction exactly once.
+Faults: the tasks are pure (their result depends on their arguments only; an animation task
+returns its frames and writes no file: the client writes every file, through one output
+transaction), so when a worker dies the scheduler runs its tasks again elsewhere and each
+batch of lights still enters the reduction exactly once.
 
 ``dask.distributed`` is an optional dependency (``pip install "warp-mas[distributed]"``),
 imported only by these functions.

@@ -15,7 +15,7 @@ import numpy as np
 import warp as wp
 
 from .records import float_record, vec4d
-from .walk import cell_in_box, clip_segment, step_axis, step_cross, step_end, step_jump, walk_begin, walk_misses
+from .walk import clip_segment, step_axis, step_cross, step_end, step_jump, walk_begin, walk_misses
 
 #: Golden-ratio based R2 sequence constants (Roberts 2018) for stratified sub-cell samples.
 R2_A1 = wp.constant(0.7548776662466927)
