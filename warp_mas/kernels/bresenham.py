@@ -40,15 +40,41 @@ def bresenham_start(start: wp.vec3i, end: wp.vec3i):
 
 
 @wp.func
-def bresenham_step(p: wp.vec3i, e: wp.vec3i, d: wp.vec3i, s: wp.vec3i, n: int):
-    """One step of the N-D Bresenham: the next cell and error terms."""
+def axis_strides(s: wp.vec3i, shape: wp.vec3i) -> wp.vec3i:
+    """How far the linear cell index (``cell_index``) moves for one step along each axis."""
+    return wp.vec3i(s[0] * shape[1] * shape[2], s[1] * shape[2], s[2])
+
+
+@wp.func
+def bresenham_advance(p: wp.vec3i, c: int, e: wp.vec3i, d: wp.vec3i, s: wp.vec3i, stride: wp.vec3i, n: int):
+    """One step of the N-D Bresenham: the next cell, its linear index (``c`` moved by
+    ``stride``, from ``axis_strides``) and the next error terms. Written out per axis: the loop
+    over the axes and a recomputed ``cell_index`` cost the CPU deposit a fifth of its time."""
     q = p
     f = e
-    for i in range(3):
-        if f[i] > 0:
-            q[i] = q[i] + s[i]
-            f[i] = f[i] - 2 * n
-        f[i] = f[i] + 2 * d[i]
+    ci = c
+    if f[0] > 0:
+        q[0] = q[0] + s[0]
+        ci = ci + stride[0]
+        f[0] = f[0] - 2 * n
+    f[0] = f[0] + 2 * d[0]
+    if f[1] > 0:
+        q[1] = q[1] + s[1]
+        ci = ci + stride[1]
+        f[1] = f[1] - 2 * n
+    f[1] = f[1] + 2 * d[1]
+    if f[2] > 0:
+        q[2] = q[2] + s[2]
+        ci = ci + stride[2]
+        f[2] = f[2] - 2 * n
+    f[2] = f[2] + 2 * d[2]
+    return q, ci, f
+
+
+@wp.func
+def bresenham_step(p: wp.vec3i, e: wp.vec3i, d: wp.vec3i, s: wp.vec3i, n: int):
+    """One step of the N-D Bresenham: the next cell and error terms."""
+    q, _c, f = bresenham_advance(p, 0, e, d, s, wp.vec3i(0), n)
     return q, f
 
 
@@ -132,25 +158,30 @@ def bresenham_deposit(
     without a pass over the blackboard).
     """
     l, r = wp.tid()
-    p = light_cells[l]
-    home = p
+    home = light_cells[l]
     ray = ray_ids[r]
-    d, s, n, e = bresenham_start(p, ray_ends[ray])
+    d, s, n, e = bresenham_start(home, ray_ends[ray])
+    split = split_axes[0] != 0 or split_axes[1] != 0 or split_axes[2] != 0
+    stride = axis_strides(s, shape)
+    p = home
+    c = cell_index(p, shape)
     t = wp.vec3(1.0, 1.0, 1.0)
-    written = int(0)
-    for _step in range(n + 1):
-        c = cell_index(p, shape)
+    k = int(0)
+    while True:
         t = wp.cw_mul(t, transmission[c])
-        written += 1
-        k = spill_index(p, home, split_axes, shape)
-        if k >= 0:
-            wp.atomic_add(spill, l, k, to_record(t) * sign)
+        record = to_record(t) * sign
+        slot = int(-1)
+        if split:
+            slot = spill_index(p, home, split_axes, shape)
+        if slot >= 0:
+            wp.atomic_add(spill, l, slot, record)
         else:
-            wp.atomic_add(records, l, c, to_record(t) * sign)
-        if t[0] == 0.0 and t[1] == 0.0 and t[2] == 0.0:
+            wp.atomic_add(records, l, c, record)
+        if k == n or (t[0] == 0.0 and t[1] == 0.0 and t[2] == 0.0):
             break
-        p, e = bresenham_step(p, e, d, s, n)
-    ray_steps[l, ray] = written
+        k += 1
+        p, c, e = bresenham_advance(p, c, e, d, s, stride, n)
+    ray_steps[l, ray] = k + 1
 
 
 @wp.kernel(enable_backward=False)
