@@ -364,3 +364,43 @@ def test_many_threads_use_the_diagonals_and_keep_the_bits(make, lights):
     one = wm.propagate(scene, "bresenham", device=DEVICE, threads=1)
     many = wm.propagate(scene, "bresenham", device=DEVICE, threads=12)
     assert_same_result(one, many)
+
+
+@pytest.mark.parametrize("threads", [1, 2, 3])
+def test_reused_host_buffers_are_zeroed_whole_by_several_threads(threads):
+    shape = (3, host_buffers.MIN_BYTES // 24 + 7)  # pieces of unequal size
+    first = host_buffers.take(shape, np.int64, zero=True)
+    first[:] = -1
+    address = first.ctypes.data
+    del first
+    again = host_buffers.take(shape, np.int64, zero=True, threads=threads)
+    assert again.ctypes.data == address  # the same memory, handed out again
+    assert not again.any()
+    again[:] = 7
+    host_buffers.fill_zero(again, threads)
+    assert not again.any()
+    del again
+    host_buffers.release()
+
+
+def test_an_exact_blackboard_left_uninitialised_is_written_whole():
+    """Exact mode skips zeroing its blackboard (its gather writes every record): records
+    reused from an earlier call, full of other numbers, leave no trace in the result."""
+    rng = np.random.default_rng(3)
+    a = np.where(rng.random((180, 200, 1)) < 0.2, rng.uniform(0.1, 1.0, (180, 200, 3)), 0.0).astype(np.float32)
+    scene = wm.Scene(a, [wm.PointLight((150.0, 170.0), intensity=0.5)])  # a blackboard over MIN_BYTES: reused
+    host_buffers.release()
+    fresh = wm.propagate(scene, "exact", device="cpu", threads=2)  # np.zeros: calloc'd pages
+    fresh_shading, fresh_sum = fresh.shading.copy(), fresh.blackboard.transmittance_sum.copy()
+    del fresh
+    host_buffers.release()
+    junk = host_buffers.take((1, 180 * 200, 4), np.float64, zero=False)
+    junk[:] = 7.0
+    address = junk.ctypes.data
+    del junk
+    reused = wm.propagate(scene, "exact", device="cpu", threads=2)
+    assert reused.blackboard.records.ptr == address  # the junk was handed out
+    np.testing.assert_array_equal(reused.shading, fresh_shading)
+    np.testing.assert_array_equal(reused.blackboard.transmittance_sum, fresh_sum)
+    del reused
+    host_buffers.release()

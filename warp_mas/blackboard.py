@@ -19,17 +19,21 @@ from .kernels.records import FIXED_BITS, vec4d, vec4l
 FIXED_SCALE = float(2**FIXED_BITS)
 
 
-def zeros_records(shape: tuple[int, int], device, floating: bool = False) -> wp.array:
-    """A zeroed records array (float64 records with ``floating``, else fixed-point int64). On
-    the CPU it wraps a NumPy array: one that an earlier call used and nobody holds any more,
-    zeroed (``warp_mas.host_buffers``: no page faults), else ``np.zeros`` (calloc: fresh pages
+def zeros_records(shape: tuple[int, int], device, floating: bool = False, *, zeroed: bool = True,
+                  threads: int = 1) -> wp.array:
+    """A zeroed records array (float64 records with ``floating``, else fixed-point int64;
+    uninitialised with ``zeroed=False``). On the CPU it wraps a NumPy array: one that an earlier
+    call used and nobody holds any more, zeroed on ``threads`` threads (``warp_mas.host_buffers``:
+    no page faults), else ``np.zeros`` (calloc: fresh pages
     are zero already, so no pass writes them before the rays do; a 134 MB blackboard then costs
     22 ms to allocate, zero and touch instead of 80 ms with ``wp.zeros``). The Warp array keeps
     the NumPy buffer alive."""
     dtype, np_dtype = (vec4d, np.float64) if floating else (vec4l, np.int64)
     if device.is_cpu:
-        host = host_buffers.take(tuple(shape) + (4,), np_dtype, zero=True)
+        host = host_buffers.take(tuple(shape) + (4,), np_dtype, zero=zeroed, threads=threads)
         return wp.array(host, dtype=dtype, device=device, copy=False)
+    if not zeroed:
+        return wp.empty(shape, dtype=dtype, device=device)
     return wp.zeros(shape, dtype=dtype, device=device)
 
 
@@ -44,9 +48,15 @@ class Blackboard:
     device : str or warp.context.Device
     floating : bool, optional
         float64 records (exact mode) instead of fixed-point int64 ones (Bresenham).
+    zeroed : bool, optional
+        Start from zero records (default). False leaves them uninitialised: for a cast that
+        writes every record (exact mode over every cell).
+    threads : int, optional
+        CPU threads that zero the records (default 1).
     """
 
-    def __init__(self, n_lights: int, grid: tuple[int, ...], device, floating: bool = False):
+    def __init__(self, n_lights: int, grid: tuple[int, ...], device, floating: bool = False, *, zeroed: bool = True,
+                 threads: int = 1):
         self.grid = tuple(int(n) for n in grid)
         self.n_lights = int(n_lights)
         self.n_cells = int(np.prod(self.grid))
@@ -59,7 +69,9 @@ class Blackboard:
         self.floating = bool(floating)
         #: ``(n_lights, n_cells)`` records ``(r, g, b, count)``: int64 with sums scaled by
         #: ``2**40``, or float64 (``floating``).
-        self.records = zeros_records((self.n_lights, self.n_cells), self.device, self.floating)
+        self.threads = int(threads)
+        self.records = zeros_records((self.n_lights, self.n_cells), self.device, self.floating, zeroed=zeroed,
+                                     threads=self.threads)
 
     def __repr__(self) -> str:
         from .describe import nbytes_text, plural, shape_text
@@ -68,7 +80,12 @@ class Blackboard:
                 f"on {self.device}, {nbytes_text(self.nbytes)})")
 
     def zero(self):
-        self.records.zero_()
+        """Set every record to zero (on the CPU in slices on the blackboard's threads)."""
+        host = self.records.numpy() if self.device.is_cpu else None
+        if host is not None and host.flags.c_contiguous:
+            host_buffers.fill_zero(host, self.threads)
+        else:
+            self.records.zero_()
 
     @property
     def nbytes(self) -> int:

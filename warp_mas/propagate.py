@@ -265,6 +265,16 @@ def launch_in_chunks(cast, ids: wp.array, progress, chunks: int = 20):
 BATCH_BYTES = 1 << 30
 
 
+def new_blackboard(dscene: DeviceScene, method: str, n_lights: int | None = None) -> Blackboard:
+    """The blackboard that ``cast`` fills for ``n_lights`` (default all) of ``dscene``'s lights:
+    zeroed (on the scene's CPU threads) for Bresenham's scatter; left uninitialised for exact
+    mode, whose gather writes every record."""
+    n_lights = dscene.n_lights if n_lights is None else n_lights
+    exact = method == "exact"
+    return Blackboard(n_lights, dscene.grid, dscene.device, floating=exact, zeroed=not exact,
+                      threads=dscene.threads if dscene.device.is_cpu else 1)
+
+
 def cast(dscene: DeviceScene, blackboard: Blackboard, method: str, samples: int, progress=None):
     """Cast every ray (Bresenham) or compute every cell (exact) of ``dscene``'s lights."""
     if method == "bresenham":
@@ -290,14 +300,14 @@ def propagate_combined(dscene: DeviceScene, method: str, combine: str, samples: 
     _ = dscene.transmission if method == "bresenham" else (dscene.extinction, dscene.bricks)  # shared by batches
     fixed = wp.zeros(dscene.n_cells, dtype=ks.vec3l, device=dscene.device)
     per_light = wp.empty((batch, dscene.n_cells), dtype=wp.vec3, device=dscene.device)
-    blackboard = Blackboard(batch, dscene.grid, dscene.device, floating=method == "exact")
+    blackboard = new_blackboard(dscene, method, batch)
     work = 0
     for lo in range(0, dscene.n_lights, batch):
         sub = dscene.light_subset(lo, min(lo + batch, dscene.n_lights))
         if sub.n_lights != blackboard.n_lights:
-            blackboard = Blackboard(sub.n_lights, dscene.grid, dscene.device, floating=method == "exact")
+            blackboard = new_blackboard(dscene, method, sub.n_lights)
             per_light = per_light[: sub.n_lights]
-        else:
+        elif method == "bresenham":  # exact mode overwrites every record
             blackboard.zero()
         cast(sub, blackboard, method, samples)
         shade(sub, blackboard, combine, per_light, constants=constants, fixed=fixed)
@@ -433,7 +443,7 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
                         origin=tuple(scene.origin), name=scene.name, samples=samples)
         result.device_shading, result.device_per_light = shading, None
     else:
-        blackboard = Blackboard(dscene.n_lights, dscene.grid, dscene.device, floating=method == "exact")
+        blackboard = new_blackboard(dscene, method)
         cast(dscene, blackboard, method, samples, progress)
         per_light_shading, shading = shade(dscene, blackboard, combine)
         result = make_result(dscene, blackboard, per_light_shading, shading, scene=scene, method=method,
