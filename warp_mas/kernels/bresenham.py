@@ -16,7 +16,7 @@ which rays arrive (deterministic on every device).
 
 import warp as wp
 
-from .records import to_record, vec4l
+from .records import FIXED_SCALE, scaled_record, vec4l
 
 @wp.func
 def cell_index(p: wp.vec3i, shape: wp.vec3i) -> int:
@@ -129,59 +129,77 @@ def spill_index(p: wp.vec3i, home: wp.vec3i, split_axes: wp.vec3i, shape: wp.vec
     return -1
 
 
-@wp.kernel(enable_backward=False)
-def bresenham_deposit(
-    transmission: wp.array(dtype=wp.vec3),
-    shape: wp.vec3i,
-    light_cells: wp.array(dtype=wp.vec3i),
-    ray_ends: wp.array(dtype=wp.vec3i),
-    ray_ids: wp.array(dtype=wp.int32),
-    sign: wp.int64,
-    split_axes: wp.vec3i,
-    records: wp.array2d(dtype=vec4l),
-    spill: wp.array2d(dtype=vec4l),
-    ray_steps: wp.array2d(dtype=wp.int32),
-):
-    """Cast ray ``ray_ids[r]`` of light ``l`` for every launch index ``(l, r)``.
+def _deposit_kernel(split: bool):
+    """The deposit kernel, with (``split``) or without the spill test: one source, two kernels
+    (``wp.static``), so that the plain deposit carries none of the split's state through its
+    loop."""
+
+    def deposit(
+        transmission: wp.array(dtype=wp.vec3),
+        shape: wp.vec3i,
+        light_cells: wp.array(dtype=wp.vec3i),
+        ray_ends: wp.array(dtype=wp.vec3i),
+        ray_ids: wp.array(dtype=wp.int32),
+        sign: wp.int64,
+        split_axes: wp.vec3i,
+        records: wp.array2d(dtype=vec4l),
+        spill: wp.array2d(dtype=vec4l),
+        ray_steps: wp.array2d(dtype=wp.int32),
+    ):
+        l, r = wp.tid()
+        home = light_cells[l]
+        ray = ray_ids[r]
+        d, s, n, e = bresenham_start(home, ray_ends[ray])
+        stride = axis_strides(s, shape)
+        scale = float(sign) * FIXED_SCALE
+        p = home
+        c = cell_index(p, shape)
+        t = wp.vec3(1.0, 1.0, 1.0)
+        k = int(0)
+        while True:
+            t = wp.cw_mul(t, transmission[c])
+            record = scaled_record(t, scale, sign)
+            if wp.static(split):
+                slot = spill_index(p, home, split_axes, shape)
+                if slot >= 0:
+                    wp.atomic_add(spill, l, slot, record)
+                else:
+                    wp.atomic_add(records, l, c, record)
+            else:
+                wp.atomic_add(records, l, c, record)
+            # t >= 0: the sum is 0 exactly when every channel is (a sum of positive floats
+            # never rounds to 0), in fewer instructions than three tests or wp.max
+            if k == n or t[0] + t[1] + t[2] == 0.0:
+                break
+            k += 1
+            p, c, e = bresenham_advance(p, c, e, d, s, stride, n)
+        ray_steps[l, ray] = k + 1
+
+    deposit.__doc__ = """Cast ray ``ray_ids[r]`` of light ``l`` for every launch index ``(l, r)``.
 
     Every visited cell multiplies the ray's transmittance by its own ``1 - a`` and then writes
     the modulated ray to the blackboard (``sign`` = +1 adds it, -1 takes it back out). The ray
     ends at its boundary cell, or as soon as every channel is exactly zero.
 
+    ``ray_steps[l, ray_ids[r]]`` receives the number of cells the ray wrote (the work count,
+    without a pass over the blackboard).
+    """ + ("""
     A cell that lies on the light cell's plane across an axis flagged in ``split_axes`` writes
     to ``spill`` (at ``spill_index``) instead of ``records``: rays that end on different sides
     of those planes then share no other cell, so CPU threads can cast them at once
-    (``warp_mas.orthants``). With no axis flagged it is the plain deposit (``spill`` is never
-    written).
+    (``warp_mas.orthants``). With no axis flagged every cell goes to ``records``.
+    """ if split else """
+    ``split_axes`` and ``spill`` are not read (the arguments of ``bresenham_deposit_split``).
+    """)
+    deposit.__name__ = deposit.__qualname__ = "bresenham_deposit_split" if split else "bresenham_deposit"
+    return wp.kernel(deposit, enable_backward=False)
 
-    ``ray_steps[l, ray_ids[r]]`` receives the number of cells the ray wrote (the work count,
-    without a pass over the blackboard).
-    """
-    l, r = wp.tid()
-    home = light_cells[l]
-    ray = ray_ids[r]
-    d, s, n, e = bresenham_start(home, ray_ends[ray])
-    split = split_axes[0] != 0 or split_axes[1] != 0 or split_axes[2] != 0
-    stride = axis_strides(s, shape)
-    p = home
-    c = cell_index(p, shape)
-    t = wp.vec3(1.0, 1.0, 1.0)
-    k = int(0)
-    while True:
-        t = wp.cw_mul(t, transmission[c])
-        record = to_record(t) * sign
-        slot = int(-1)
-        if split:
-            slot = spill_index(p, home, split_axes, shape)
-        if slot >= 0:
-            wp.atomic_add(spill, l, slot, record)
-        else:
-            wp.atomic_add(records, l, c, record)
-        if k == n or (t[0] == 0.0 and t[1] == 0.0 and t[2] == 0.0):
-            break
-        k += 1
-        p, c, e = bresenham_advance(p, c, e, d, s, stride, n)
-    ray_steps[l, ray] = k + 1
+
+#: The plain deposit: every cell's record goes to ``records``.
+bresenham_deposit = _deposit_kernel(split=False)
+#: The deposit of one group of rays on a CPU thread: cells on the light's planes and diagonals
+#: flagged in ``split_axes`` go to ``spill``.
+bresenham_deposit_split = _deposit_kernel(split=True)
 
 
 @wp.kernel(enable_backward=False)

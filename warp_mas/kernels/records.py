@@ -42,6 +42,14 @@ def to_record(t: wp.vec3) -> vec4l:
 
 
 @wp.func
+def scaled_record(t: wp.vec3, scale: float, count: wp.int64) -> vec4l:
+    """``to_record(t) * sign`` with ``scale = sign * 2**40`` and ``count = sign`` (sign +-1),
+    without the integer multiplications: truncation is symmetric about zero and scaling a
+    float32 by a power of two is exact, so the integers are the same."""
+    return vec4l(wp.int64(t[0] * scale), wp.int64(t[1] * scale), wp.int64(t[2] * scale), count)
+
+
+@wp.func
 def float_record(t: wp.vec3) -> vec4d:
     """One sample's floating-point record: ``t`` in float64 and a count of one."""
     return vec4d(wp.float64(t[0]), wp.float64(t[1]), wp.float64(t[2]), wp.float64(1.0))
