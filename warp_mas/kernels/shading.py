@@ -17,7 +17,7 @@ from typing import Any
 
 import warp as wp
 
-from .records import mean_transmittance, vec4l, vec4d
+from .records import mean_transmittance, record_count, vec4l, vec4d
 
 
 def row_span(device, nx: int) -> int:
@@ -87,13 +87,19 @@ def shade_cell(
     ``scale == 0`` (a scene of one light, where no sum can be reordered): ``shading`` is the
     light's value times ``factor``, rounded once, like ``per_light``."""
     c = (z * shape[1] + y) * shape[2] + x
-    centre = wp.vec3d(wp.float64(z) + wp.float64(0.5), wp.float64(y) + wp.float64(0.5), wp.float64(x) + wp.float64(0.5))
     total = vec3l(wp.int64(0), wp.int64(0), wp.int64(0))
     plain = wp.vec3d(wp.float64(0.0))
     for l in range(light_positions.shape[0]):
-        t = mean_transmittance(records[l, c])
-        f = falloff_factor(light_falloff[l], light_positions[l], centre)
-        value = wp.cw_mul(wp.vec3d(light_radiance[l]), t) * f
+        rec = records[l, c]
+        value = wp.vec3d(wp.float64(0.0))
+        if record_count(rec) != 0:  # else 0, as radiance * 0 * falloff would be
+            f = wp.float64(1.0)
+            code = light_falloff[l]
+            if code != 0:  # the distance only where it is used
+                centre = wp.vec3d(wp.float64(z) + wp.float64(0.5), wp.float64(y) + wp.float64(0.5),
+                                  wp.float64(x) + wp.float64(0.5))
+                f = falloff_factor(code, light_positions[l], centre)
+            value = wp.cw_mul(wp.vec3d(light_radiance[l]), mean_transmittance(rec)) * f
         per_light[l, c] = wp.vec3(value)
         if scale > wp.float64(0.0):
             total += to_fixed(value, scale)
