@@ -155,12 +155,19 @@ def _deposit_kernel(split: bool):
         p = home
         c = cell_index(p, shape)
         t = wp.vec3(1.0, 1.0, 1.0)
+        planes_only = split_axes[0] < 2 and split_axes[1] < 2 and split_axes[2] < 2
+        pending = bool(True)  # the ray may still meet a cell that spills
         k = int(0)
         while True:
             t = wp.cw_mul(t, transmission[c])
             record = scaled_record(t, scale, sign)
             if wp.static(split):
-                slot = spill_index(p, home, split_axes, shape)
+                slot = int(-1)
+                if pending:
+                    slot = spill_index(p, home, split_axes, shape)
+                    # a ray that has left every flagged plane never comes back (it moves one way
+                    # along each axis); diagonals it may meet again
+                    pending = slot >= 0 or not planes_only
                 if slot >= 0:
                     wp.atomic_add(spill, l, slot, record)
                 else:
