@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 
 import numpy as np
@@ -131,24 +132,17 @@ def rows_of(case: str, timings: dict, steps=None, **extra) -> list[dict]:
     return rows
 
 
-def propagate_case(scene, method: str, n: int, repeats: int, case: str) -> list[dict]:
-    timings = side_by_side(lambda t: wm.propagate(scene, method, device="cpu", threads=t), n, repeats)
-    work = timings[1][1].stats["work"]
-    for t in timings:
-        np.testing.assert_array_equal(timings[t][1].shading, timings[1][1].shading)
-    return rows_of(case, timings, steps=work, method=method, grid=list(scene.shape), lights=len(scene.lights))
+def propagate_job(scene, method: str):
+    return lambda t: wm.propagate(scene, method, device="cpu", threads=t)
 
 
-def vjp_case(n_grid: int, n: int, repeats: int) -> list[dict]:
+def vjp_job(n_grid: int):
     scene = room_2d(n_grid, 1, haze=True, light_offset=0.25)
     cot = np.random.default_rng(0).normal(size=scene.shape + (3,)).astype(np.float32)
-    timings = side_by_side(lambda t: wm.vjp(scene, cot, "exact", device="cpu", threads=t), n, repeats)
-    for t in timings:
-        np.testing.assert_array_equal(timings[t][1]["absorption"], timings[1][1]["absorption"])
-    return rows_of(f"vjp_2d_{n_grid}_exact", timings, grid=list(scene.shape), lights=1)
+    return lambda t: wm.vjp(scene, cot, "exact", device="cpu", threads=t)
 
 
-def view_case(n_grid: int, size: int, n: int, repeats: int) -> list[dict]:
+def view_job(n_grid: int, size: int):
     from bench_render import make_scene
 
     from warp_mas.render import Camera, ViewRenderer
@@ -165,10 +159,126 @@ def view_case(n_grid: int, size: int, n: int, repeats: int) -> list[dict]:
         renderers[t].launch(camera, image)
         return image.numpy().copy()
 
-    timings = side_by_side(render, n, repeats)
+    return render
+
+
+def sizes(quick: bool) -> tuple[int, int, int, int, int]:
+    """``(3D grid, 2D grid, vjp grid, view grid, view image size)``."""
+    return (64, 512, 256, 64, 256) if quick else (128, 1024, 512, 128, 512)
+
+
+def jobs(quick: bool) -> dict:
+    """The threads cases: ``name -> (case label, extra row fields, job factory)``; a job is
+    ``fn(threads)``, its result compared across thread counts by ``same``."""
+    n3, n2, nv, ni, size = sizes(quick)
+    return {
+        "3d_exact": (f"3d_{n3}_1light_exact", dict(method="exact", grid=[n3] * 3, lights=1),
+                     lambda: propagate_job(medium_3d(n3, 1), "exact")),
+        "3d_bresenham": (f"3d_{n3}_1light_bresenham", dict(method="bresenham", grid=[n3] * 3, lights=1),
+                         lambda: propagate_job(medium_3d(n3, 1), "bresenham")),
+        "2d_bresenham": (f"2d_{n2}_1light_bresenham", dict(method="bresenham", grid=[n2] * 2, lights=1),
+                         lambda: propagate_job(room_2d(n2, 1), "bresenham")),
+        "vjp": (f"vjp_2d_{nv}_exact", dict(grid=[nv] * 2, lights=1), lambda: vjp_job(nv)),
+        "view": (f"view_{size}_of_{ni}^3", dict(grid=[ni] * 3, image=[size, size]), lambda: view_job(ni, size)),
+    }
+
+
+def same(a, b):
+    """Assert two results of a job equal, bit for bit."""
+    if isinstance(a, np.ndarray):
+        np.testing.assert_array_equal(a, b)
+    elif isinstance(a, dict):
+        np.testing.assert_array_equal(a["absorption"], b["absorption"])
+    else:
+        np.testing.assert_array_equal(a.shading, b.shading)
+
+
+def threads_case(name: str, quick: bool, n: int, repeats: int) -> list[dict]:
+    case, extra, factory = jobs(quick)[name]
+    timings = side_by_side(factory(), n, repeats)
     for t in timings:
-        np.testing.assert_array_equal(timings[t][1], timings[1][1])
-    return rows_of(f"view_{size}_of_{n_grid}^3", timings, grid=list(scene.shape), image=[size, size])
+        same(timings[t][1], timings[1][1])
+    first = timings[1][1]
+    steps = first.stats["work"] if hasattr(first, "stats") else None
+    return rows_of(case, timings, steps=steps, **extra)
+
+
+# --------------------------------------------------------------------------- the machine's ceiling
+
+
+def ceiling_worker(name: str, quick: bool):
+    """One process of :func:`ceiling_case`: build the job, time one call (``ready <seconds>``),
+    then for every line ``K`` on stdin run the job ``K`` times on one thread and print the
+    median seconds per call; ``quit`` ends it."""
+    import statistics
+    import sys
+
+    wp.config.quiet = True  # stdout carries the handshake
+    fn = jobs(quick)[name][2]()
+    start = time.perf_counter()
+    fn(1)
+    print(f"ready {time.perf_counter() - start}", flush=True)
+    for line in sys.stdin:
+        if line.strip() == "quit":
+            return
+        calls = []
+        for _ in range(int(line)):
+            start = time.perf_counter()
+            fn(1)
+            calls.append(time.perf_counter() - start)
+        print(json.dumps({"median": statistics.median(calls)}), flush=True)
+
+
+def ceiling_case(name: str, quick: bool, n: int, rounds: int = 3) -> dict:
+    """What the machine gives ``n`` independent copies of a case's one-thread job: ``n``
+    processes run it at once, and their summed calls per second are compared with one of them
+    running alone. Alone and together alternate for ``rounds`` rounds of about a second each
+    (the least disturbed round of each counts), so that load from elsewhere falls on both.
+    The processes share nothing but the machine (its caches and memory bandwidth), so no split
+    of the job over threads can beat this; ``of_ceiling`` on the threads row is the speedup
+    over it."""
+    import subprocess
+    import sys
+
+    command = [sys.executable, __file__, "--ceiling-worker", name] + (["--quick"] if quick else [])
+    env = dict(os.environ, WARP_MAS_THREADS="1")
+    procs = [subprocess.Popen(command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env)
+             for _ in range(n)]
+
+    def next_line(proc, starts: str) -> str:
+        for line in proc.stdout:
+            if line.startswith(starts):
+                return line
+        raise RuntimeError(f"a ceiling worker for {name!r} ended early (exit status {proc.wait()})")
+
+    def run(chosen, calls: int) -> list[float]:
+        for proc in chosen:
+            proc.stdin.write(f"{calls}\n")
+            proc.stdin.flush()
+        return [json.loads(next_line(proc, "{"))["median"] for proc in chosen]
+
+    try:
+        first = max(float(next_line(proc, "ready").split()[1]) for proc in procs)
+        calls = int(max(3, min(50, round(1.0 / max(first, 1e-3)))))
+        alone, together = float("inf"), None
+        for _ in range(rounds):
+            alone = min(alone, run(procs[:1], calls)[0])
+            times = run(procs, calls)
+            if together is None or sum(times) < sum(together):
+                together = times
+        for proc in procs:
+            proc.stdin.write("quit\n")
+            proc.stdin.flush()
+    finally:
+        for proc in procs:
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+    throughput = alone * sum(1.0 / t for t in together)
+    return dict(case=jobs(quick)[name][0], impl="ceiling", of=f"{n} processes at once / 1 process", metric="throughput",
+                value=throughput, seconds_alone=alone, seconds_together=together, calls=calls, rounds=rounds)
 
 
 def numpy_ratio_case(n: int, repeats: int) -> list[dict]:
@@ -254,13 +364,16 @@ def run(quick: bool = False, device: str = "cpu", threads: int | None = None) ->
         return [dict(case="threads", impl="skipped", reason=f"CPU threads only; device {device}")]
     n = int(threads or default_threads())
     repeats = 2 if quick else 3
-    n3, n2, nv, ni, size = (64, 512, 256, 64, 256) if quick else (128, 1024, 512, 128, 512)
     rows = [dict(case="threads", impl="info", threads=n, cpus=default_threads(), quick=quick)]
-    rows += propagate_case(medium_3d(n3, 1), "exact", n, repeats, f"3d_{n3}_1light_exact")
-    rows += propagate_case(medium_3d(n3, 1), "bresenham", n, repeats, f"3d_{n3}_1light_bresenham")
-    rows += propagate_case(room_2d(n2, 1), "bresenham", n, repeats, f"2d_{n2}_1light_bresenham")
-    rows += vjp_case(nv, n, repeats)
-    rows += view_case(ni, size, n, repeats)
+    for name in jobs(quick):
+        case_rows = threads_case(name, quick, n, repeats)
+        if n > 1:
+            ceiling = ceiling_case(name, quick, n)
+            ratio = case_rows[-1]
+            ratio["ceiling"] = ceiling["value"]
+            ratio["of_ceiling"] = ratio["value"] / ceiling["value"]
+            case_rows.append(ceiling)
+        rows += case_rows
     rows += numpy_ratio_case(n, 5)
     for n_grid in ((512,) if quick else (512, 2048)):
         rows += astra_case(n_grid, repeats)
@@ -271,7 +384,11 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--threads", type=int, default=None, help="N (default: WARP_MAS_THREADS, else every CPU)")
+    parser.add_argument("--ceiling-worker", metavar="JOB", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.ceiling_worker:
+        ceiling_worker(args.ceiling_worker, args.quick)
+        return
     for row in run(quick=args.quick, threads=args.threads):
         print(json.dumps(row), flush=True)
 
