@@ -14,6 +14,11 @@ each, after a warm-up (compilation excluded). Rows:
   CPU seconds measured: the one-thread CPU time over the CPU time outside the split launches
   plus each split launch's CPU time over N (``ThreadClock``): it counts the serial parts and
   the cost of splitting, not unequal pieces or memory-bandwidth limits;
+* ``impl: ceiling`` (N > 1): what the machine gives N independent copies of the case's
+  one-thread job: N processes run it at once, and their summed calls per second over one
+  process alone (alternated over three rounds, the least disturbed round counting). They
+  share only the machine (caches, memory bandwidth, other tenants), so no split over threads
+  can beat it; the ratio row's ``ceiling`` repeats it and ``of_ceiling`` = speedup / ceiling;
 * ``numpy`` and the whole ``propagate`` / NumPy ratio at 2D 512^2, on one thread (goal >= 10)
   and on N threads;
 * ``astra``: ASTRA Toolbox's CPU ``line_fanflat`` projector (``pip install astra-toolbox``;
