@@ -61,9 +61,11 @@ def candidate_splits(shape3) -> list[tuple[int, int, int]]:
 
 
 #: CPU cost of a deposit step under each split, relative to the plain deposit, by the number
-#: of axis pairs whose diagonals spill (measured at 3D 128^3: planes only cost nothing
-#: measurable, one pair about 10%, all three about 25%).
-SPLIT_COST = {0: 1.0, 1: 1.1, 3: 1.25}
+#: of axis pairs whose diagonals spill (measured at 3D 128^3, one thread, the splits and the
+#: plain deposit alternated: planes only under 1% -- a ray tests for spill cells only until it
+#: has left the planes --, one pair about 24%, all three about 37%; in 2D the one pair costs
+#: about 1%).
+SPLIT_COST = {0: 1.0, 1: 1.2, 3: 1.35}
 
 
 def diagonal_pairs(axes) -> int:
@@ -83,7 +85,7 @@ def makespan(work: list[int], threads: int) -> int:
 def choose_split(grid, light_cells: np.ndarray, threads: int):
     """``(axes, tasks)`` of the candidate split with the shortest estimated time on
     ``threads`` threads (:data:`SPLIT_COST` times the makespan): more groups balance more
-    threads, but their spill test costs every step."""
+    threads, but a diagonal split tests every step of a ray for spill cells."""
     best = None
     for axes in candidate_splits(volume_shape(grid)):
         work = tasks_of_all_rays(grid, light_cells, axes)

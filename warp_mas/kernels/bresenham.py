@@ -129,84 +129,115 @@ def spill_index(p: wp.vec3i, home: wp.vec3i, split_axes: wp.vec3i, shape: wp.vec
     return -1
 
 
-def _deposit_kernel(split: bool):
-    """The deposit kernel, with (``split``) or without the spill test: one source, two kernels
-    (``wp.static``), so that the plain deposit carries none of the split's state through its
-    loop."""
+@wp.func
+def ray_done(k: int, n: int, t: wp.vec3) -> bool:
+    """Whether the ray ends after step ``k``: its last cell, or every channel exactly 0 (``t >= 0``:
+    the sum is 0 exactly when every channel is, and a sum of positive floats never rounds to
+    0; fewer instructions than three tests)."""
+    return k == n or t[0] + t[1] + t[2] == 0.0
 
-    def deposit(
-        transmission: wp.array(dtype=wp.vec3),
-        shape: wp.vec3i,
-        light_cells: wp.array(dtype=wp.vec3i),
-        ray_ends: wp.array(dtype=wp.vec3i),
-        ray_ids: wp.array(dtype=wp.int32),
-        sign: wp.int64,
-        split_axes: wp.vec3i,
-        records: wp.array2d(dtype=vec4l),
-        spill: wp.array2d(dtype=vec4l),
-        ray_steps: wp.array2d(dtype=wp.int32),
-    ):
-        l, r = wp.tid()
-        home = light_cells[l]
-        ray = ray_ids[r]
-        d, s, n, e = bresenham_start(home, ray_ends[ray])
-        stride = axis_strides(s, shape)
-        scale = float(sign) * FIXED_SCALE
-        p = home
-        c = cell_index(p, shape)
-        t = wp.vec3(1.0, 1.0, 1.0)
-        planes_only = split_axes[0] < 2 and split_axes[1] < 2 and split_axes[2] < 2
-        pending = bool(True)  # the ray may still meet a cell that spills
-        k = int(0)
-        while True:
-            t = wp.cw_mul(t, transmission[c])
-            record = scaled_record(t, scale, sign)
-            if wp.static(split):
-                slot = int(-1)
-                if pending:
-                    slot = spill_index(p, home, split_axes, shape)
-                    # a ray that has left every flagged plane never comes back (it moves one way
-                    # along each axis); diagonals it may meet again
-                    pending = slot >= 0 or not planes_only
-                if slot >= 0:
-                    wp.atomic_add(spill, l, slot, record)
-                else:
-                    wp.atomic_add(records, l, c, record)
-            else:
-                wp.atomic_add(records, l, c, record)
-            # t >= 0: the sum is 0 exactly when every channel is (a sum of positive floats
-            # never rounds to 0), in fewer instructions than three tests or wp.max
-            if k == n or t[0] + t[1] + t[2] == 0.0:
-                break
-            k += 1
-            p, c, e = bresenham_advance(p, c, e, d, s, stride, n)
-        ray_steps[l, ray] = k + 1
 
-    deposit.__doc__ = """Cast ray ``ray_ids[r]`` of light ``l`` for every launch index ``(l, r)``.
+@wp.func
+def march_to_end(transmission: wp.array(dtype=wp.vec3), records: wp.array2d(dtype=vec4l), l: int, c: int,
+                 e: wp.vec3i, d: wp.vec3i, s: wp.vec3i, stride: wp.vec3i, n: int, k: int, t: wp.vec3, scale: float,
+                 sign: wp.int64) -> int:
+    """Go on with a ray from step ``k`` at cell ``c`` (``t``: its transmittance before that cell),
+    every cell's record into ``records``, to its end; the number of cells it wrote in all. Only
+    the linear cell index moves (no coordinates): the least state a deposit can carry."""
+    p = wp.vec3i(0)  # not read: the coordinates are not needed here
+    while True:
+        t = wp.cw_mul(t, transmission[c])
+        wp.atomic_add(records, l, c, scaled_record(t, scale, sign))
+        if ray_done(k, n, t):
+            break
+        k += 1
+        p, c, e = bresenham_advance(p, c, e, d, s, stride, n)
+    return k + 1
+
+
+@wp.kernel(enable_backward=False)
+def bresenham_deposit(
+    transmission: wp.array(dtype=wp.vec3),
+    shape: wp.vec3i,
+    light_cells: wp.array(dtype=wp.vec3i),
+    ray_ends: wp.array(dtype=wp.vec3i),
+    ray_ids: wp.array(dtype=wp.int32),
+    sign: wp.int64,
+    split_axes: wp.vec3i,
+    records: wp.array2d(dtype=vec4l),
+    spill: wp.array2d(dtype=vec4l),
+    ray_steps: wp.array2d(dtype=wp.int32),
+):
+    """Cast ray ``ray_ids[r]`` of light ``l`` for every launch index ``(l, r)``.
 
     Every visited cell multiplies the ray's transmittance by its own ``1 - a`` and then writes
     the modulated ray to the blackboard (``sign`` = +1 adds it, -1 takes it back out). The ray
     ends at its boundary cell, or as soon as every channel is exactly zero.
 
     ``ray_steps[l, ray_ids[r]]`` receives the number of cells the ray wrote (the work count,
-    without a pass over the blackboard).
-    """ + ("""
-    A cell that lies on the light cell's plane across an axis flagged in ``split_axes`` writes
-    to ``spill`` (at ``spill_index``) instead of ``records``: rays that end on different sides
-    of those planes then share no other cell, so CPU threads can cast them at once
-    (``warp_mas.orthants``). With no axis flagged every cell goes to ``records``.
-    """ if split else """
-    ``split_axes`` and ``spill`` are not read (the arguments of ``bresenham_deposit_split``).
-    """)
-    deposit.__name__ = deposit.__qualname__ = "bresenham_deposit_split" if split else "bresenham_deposit"
-    return wp.kernel(deposit, enable_backward=False)
+    without a pass over the blackboard). ``split_axes`` and ``spill`` are not read (they are
+    the arguments of ``bresenham_deposit_split``, which callers may launch instead).
+    """
+    l, r = wp.tid()
+    home = light_cells[l]
+    ray = ray_ids[r]
+    d, s, n, e = bresenham_start(home, ray_ends[ray])
+    ray_steps[l, ray] = march_to_end(transmission, records, l, cell_index(home, shape), e, d, s, axis_strides(s, shape),
+                                     n, 0, wp.vec3(1.0, 1.0, 1.0), float(sign) * FIXED_SCALE, sign)
 
 
-#: The plain deposit: every cell's record goes to ``records``.
-bresenham_deposit = _deposit_kernel(split=False)
-#: The deposit of one group of rays on a CPU thread: cells on the light's planes and diagonals
-#: flagged in ``split_axes`` go to ``spill``.
-bresenham_deposit_split = _deposit_kernel(split=True)
+@wp.kernel(enable_backward=False)
+def bresenham_deposit_split(
+    transmission: wp.array(dtype=wp.vec3),
+    shape: wp.vec3i,
+    light_cells: wp.array(dtype=wp.vec3i),
+    ray_ends: wp.array(dtype=wp.vec3i),
+    ray_ids: wp.array(dtype=wp.int32),
+    sign: wp.int64,
+    split_axes: wp.vec3i,
+    records: wp.array2d(dtype=vec4l),
+    spill: wp.array2d(dtype=vec4l),
+    ray_steps: wp.array2d(dtype=wp.int32),
+):
+    """``bresenham_deposit`` for one group of rays on a CPU thread: a cell that lies on the light
+    cell's plane across an axis flagged in ``split_axes`` (or, flagged 2, on a diagonal:
+    ``spill_index``) writes to ``spill`` instead of ``records``. Rays that end on different
+    sides of those planes then share no other cell, so CPU threads can cast them at once
+    (``warp_mas.orthants``).
+
+    A ray that has left every flagged plane never comes back (it moves one way along each
+    axis), so with planes only (no 2 in ``split_axes``) the rest of the ray is the plain
+    deposit (``march_to_end``); diagonals it may meet again, and then every cell is tested."""
+    l, r = wp.tid()
+    home = light_cells[l]
+    ray = ray_ids[r]
+    d, s, n, e = bresenham_start(home, ray_ends[ray])
+    stride = axis_strides(s, shape)
+    scale = float(sign) * FIXED_SCALE
+    planes_only = split_axes[0] < 2 and split_axes[1] < 2 and split_axes[2] < 2
+    p = home
+    c = cell_index(p, shape)
+    t = wp.vec3(1.0, 1.0, 1.0)
+    k = int(0)
+    steps = int(-1)
+    while True:  # while a cell may spill
+        t = wp.cw_mul(t, transmission[c])
+        record = scaled_record(t, scale, sign)
+        slot = spill_index(p, home, split_axes, shape)
+        if slot >= 0:
+            wp.atomic_add(spill, l, slot, record)
+        else:
+            wp.atomic_add(records, l, c, record)
+        if ray_done(k, n, t):
+            steps = k + 1
+            break
+        k += 1
+        p, c, e = bresenham_advance(p, c, e, d, s, stride, n)
+        if planes_only and slot < 0:
+            break
+    if steps < 0:
+        steps = march_to_end(transmission, records, l, c, e, d, s, stride, n, k, t, scale, sign)
+    ray_steps[l, ray] = steps
 
 
 @wp.kernel(enable_backward=False)
