@@ -2,7 +2,7 @@
 
 For each case the same call runs with ``threads=1`` and ``threads=N`` (N: ``--threads``, else
 ``WARP_MAS_THREADS``, else every CPU this process may use), alternating, best of ``repeats``
-each, after a warm-up (compilation excluded). Rows:
+each (2 with --quick, else 5), after a warm-up (compilation excluded). Rows:
 
 * ``impl: warp-cpu`` with ``threads``, ``seconds`` (and ``steps_per_s`` where steps are
   counted);
@@ -368,7 +368,7 @@ def run(quick: bool = False, device: str = "cpu", threads: int | None = None) ->
     if not wp.get_device(device).is_cpu:
         return [dict(case="threads", impl="skipped", reason=f"CPU threads only; device {device}")]
     n = int(threads or default_threads())
-    repeats = 2 if quick else 3
+    repeats = 2 if quick else 5
     rows = [dict(case="threads", impl="info", threads=n, cpus=default_threads(), quick=quick)]
     for name in jobs(quick):
         case_rows = threads_case(name, quick, n, repeats)
