@@ -6,7 +6,9 @@ each (2 with --quick, else 5), after a warm-up (compilation excluded). Rows:
 
 * ``impl: warp-cpu`` with ``threads``, ``seconds`` (and ``steps_per_s`` where steps are
   counted);
-* ``impl: ratio``: ``speedup`` = seconds(1) / seconds(N) and ``efficiency`` = speedup / N;
+* ``impl: ratio``: ``speedup`` = the median over rounds of seconds(1) / seconds(N) (each
+  round's two runs are next to each other in time; ``best_of`` is the ratio of the fastest
+  runs) and ``efficiency`` = speedup / N;
   the issue's goal is a speedup of at least 1.8 with 2 threads. ``cpu_ratio`` is the
   process's CPU seconds with N threads over those with one: what the split costs in work
   (1.0 is free), which stays meaningful when other processes share the machine and the
@@ -16,7 +18,7 @@ each (2 with --quick, else 5), after a warm-up (compilation excluded). Rows:
   the cost of splitting, not unequal pieces or memory-bandwidth limits;
 * ``impl: ceiling`` (N > 1): what the machine gives N independent copies of the case's
   one-thread job: N processes run it at once, and their summed calls per second over one
-  process alone (alternated over three rounds, the least disturbed round counting). They
+  process alone (alternated over five rounds, the median of the rounds' ratios). They
   share only the machine (caches, memory bandwidth, other tenants), so no split over threads
   can beat it; the ratio row's ``ceiling`` repeats it and ``of_ceiling`` = speedup / ceiling;
 * ``numpy`` and the whole ``propagate`` / NumPy ratio at 2D 512^2, on one thread (goal >= 10)
@@ -99,30 +101,45 @@ class ThreadClock:
         return max(0.0, cpu_total - inside) + sum(sum(t) / len(t) for t in self.launches)
 
 
-def side_by_side(fn, n_threads: int, repeats: int) -> dict:
-    """Best-of timings of ``fn(threads)`` for 1 and ``n_threads``, alternating runs (so that
-    load from other processes falls on both alike); returns ``{threads: (seconds, value,
-    cpu_seconds)}``: wall-clock seconds and the process's CPU seconds (all threads) of the
-    fastest run. On a loaded machine the CPU seconds still show what the threads cost: about
-    the same for N threads as for one means the split adds little work."""
+def side_by_side(fn, n_threads: int, repeats: int, before=None) -> dict:
+    """Timings of ``fn(threads)`` for 1 and ``n_threads``, alternating runs (so that load from
+    other processes falls on both alike); returns ``{threads: (seconds, value, cpu_seconds,
+    critical_path, rounds)}``: wall-clock and process CPU seconds (all threads) of the fastest
+    run, and every run's seconds in order (``rounds``, for the per-round ratios of
+    :func:`rows_of`). On a loaded machine the CPU seconds still show what the threads cost:
+    about the same for N threads as for one means the split adds little work. ``before(t)``,
+    if given, runs untimed before each timed run (another implementation to alternate with)."""
     counts = (1,) if n_threads == 1 else (1, n_threads)
     for t in counts:
         fn(t)  # warm-up: compile, load, fill the buffer pools
     best = {t: (float("inf"), None, None, None) for t in counts}
+    rounds = {t: [] for t in counts}
     for _ in range(repeats):
         for t in counts:
+            if before is not None:
+                before(t)
             with ThreadClock() as clock:
                 start, cpu = time.perf_counter(), time.process_time()
                 value = fn(t)
                 seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
+            rounds[t].append(seconds)
             if seconds < best[t][0]:
                 best[t] = (seconds, value, cpu, clock.critical_path(cpu))
-    return best
+    return {t: best[t] + (rounds[t],) for t in counts}
+
+
+def round_ratio(one: list[float], other: list[float]) -> float:
+    """The median over rounds of ``one[i] / other[i]``: each round's two runs are next to each
+    other in time, so a slow spell of the host (other tenants, its memory bandwidth) falls on
+    both, where the ratio of the two fastest runs can pair a quiet moment with a loud one."""
+    import statistics
+
+    return statistics.median(a / b for a, b in zip(one, other))
 
 
 def rows_of(case: str, timings: dict, steps=None, **extra) -> list[dict]:
     rows = []
-    for t, (seconds, _value, cpu, _path) in timings.items():
+    for t, (seconds, _value, cpu, _path, _rounds) in timings.items():
         row = dict(case=case, impl="warp-cpu", threads=t, seconds=seconds, cpu_seconds=cpu, **extra)
         if steps is not None:
             row.update(steps=steps, steps_per_s=steps / seconds)
@@ -130,9 +147,10 @@ def rows_of(case: str, timings: dict, steps=None, **extra) -> list[dict]:
     counts = sorted(timings)
     if len(counts) == 2:
         n = counts[1]
-        speedup = timings[1][0] / timings[n][0]
+        speedup = round_ratio(timings[1][4], timings[n][4])
         rows.append(dict(case=case, impl="ratio", of=f"threads={n}/threads=1", metric="speedup", value=speedup,
-                         efficiency=speedup / n, cpu_ratio=timings[n][2] / timings[1][2],
+                         best_of=timings[1][0] / timings[n][0], efficiency=speedup / n,
+                         cpu_ratio=timings[n][2] / timings[1][2],
                          predicted=timings[1][2] / timings[n][3], target=">= 1.8 with 2 threads"))
     return rows
 
@@ -234,11 +252,11 @@ def ceiling_worker(name: str, quick: bool):
         print(json.dumps({"median": statistics.median(calls)}), flush=True)
 
 
-def ceiling_case(name: str, quick: bool, n: int, rounds: int = 3) -> dict:
+def ceiling_case(name: str, quick: bool, n: int, rounds: int = 5) -> dict:
     """What the machine gives ``n`` independent copies of a case's one-thread job: ``n``
     processes run it at once, and their summed calls per second are compared with one of them
-    running alone. Alone and together alternate for ``rounds`` rounds of about a second each
-    (the least disturbed round of each counts), so that load from elsewhere falls on both.
+    running alone. Alone and together alternate for ``rounds`` rounds of about a second each,
+    and the ceiling is the median of the rounds' ratios (:func:`round_ratio`'s reasoning).
     The processes share nothing but the machine (its caches and memory bandwidth), so no split
     of the job over threads can beat this; ``of_ceiling`` on the threads row is the speedup
     over it."""
@@ -265,12 +283,10 @@ def ceiling_case(name: str, quick: bool, n: int, rounds: int = 3) -> dict:
     try:
         first = max(float(next_line(proc, "ready").split()[1]) for proc in procs)
         calls = int(max(3, min(50, round(1.0 / max(first, 1e-3)))))
-        alone, together = float("inf"), None
+        alone, together = [], []
         for _ in range(rounds):
-            alone = min(alone, run(procs[:1], calls)[0])
-            times = run(procs, calls)
-            if together is None or sum(times) < sum(together):
-                together = times
+            alone.append(run(procs[:1], calls)[0])
+            together.append(run(procs, calls))
         for proc in procs:
             proc.stdin.write("quit\n")
             proc.stdin.flush()
@@ -281,22 +297,35 @@ def ceiling_case(name: str, quick: bool, n: int, rounds: int = 3) -> dict:
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
-    throughput = alone * sum(1.0 / t for t in together)
+    import statistics
+
+    throughput = statistics.median(a * sum(1.0 / t for t in times) for a, times in zip(alone, together))
     return dict(case=jobs(quick)[name][0], impl="ceiling", of=f"{n} processes at once / 1 process", metric="throughput",
-                value=throughput, seconds_alone=alone, seconds_together=together, calls=calls, rounds=rounds)
+                value=throughput, seconds_alone=min(alone), seconds_together=[min(t) for t in zip(*together)],
+                calls=calls, rounds=rounds)
 
 
 def numpy_ratio_case(n: int, repeats: int) -> list[dict]:
-    """The whole ``propagate`` against the NumPy baseline at 2D 512^2 (one light)."""
+    """The whole ``propagate`` against the NumPy baseline at 2D 512^2 (one light). NumPy runs
+    just before every one-thread run, so the per-round ratios (:func:`round_ratio`) pair runs
+    next to each other in time."""
     scene = room_2d(512, 1)
-    numpy_fn = lambda _t: bresenham_blackboard(scene.absorption, scene.light_positions, np.float32)  # noqa: E731
-    numpy_s, _, numpy_cpu, _ = side_by_side(numpy_fn, 1, 3)[1]
-    timings = side_by_side(lambda t: wm.propagate(scene, device="cpu", threads=t), n, repeats)
-    rows = [dict(case="2d_512_1light", impl="numpy", threads=1, seconds=numpy_s, cpu_seconds=numpy_cpu)]
+    numpy_rounds = []
+
+    def numpy_run(t):
+        if t == 1:
+            start = time.perf_counter()
+            bresenham_blackboard(scene.absorption, scene.light_positions, np.float32)
+            numpy_rounds.append(time.perf_counter() - start)
+
+    numpy_run(1)  # warm-up
+    numpy_rounds.clear()
+    timings = side_by_side(lambda t: wm.propagate(scene, device="cpu", threads=t), n, repeats, before=numpy_run)
+    rows = [dict(case="2d_512_1light", impl="numpy", threads=1, seconds=min(numpy_rounds))]
     rows += rows_of("2d_512_1light", timings, steps=timings[1][1].stats["work"], method="bresenham")
-    for t, (seconds, _, cpu, _path) in timings.items():
+    for t, (seconds, _, cpu, _path, rounds) in timings.items():
         rows.append(dict(case="2d_512_1light", impl="ratio", of=f"warp-cpu(threads={t})/numpy", metric="speedup",
-                         value=numpy_s / seconds, cpu_ratio=numpy_cpu / cpu,
+                         value=round_ratio(numpy_rounds, rounds), best_of=min(numpy_rounds) / seconds,
                          target=">= 10 on one thread" if t == 1 else "report"))
     return rows
 
@@ -340,7 +369,7 @@ def astra_case(n_grid: int, repeats: int) -> list[dict]:
         astra.data2d.delete(sino_id)
         return sino
 
-    seconds, _, cpu, _ = side_by_side(project, 1, repeats)[1]
+    seconds, _, cpu, _, _ = side_by_side(project, 1, repeats)[1]
     astra.projector.delete(pid)
     rows = [dict(case=f"astra_2d_{n_grid}", impl="astra-line_fanflat", threads=1, rays=4 * n_grid, visits=visits,
                  seconds=seconds, cpu_seconds=cpu, visits_per_s=visits / seconds, visits_per_cpu_s=visits / cpu)]
@@ -353,7 +382,7 @@ def astra_case(n_grid: int, repeats: int) -> list[dict]:
         cast(dscene, board, "bresenham", 1)
         return board
 
-    ours_s, board, ours_cpu, _ = side_by_side(deposit, 1, repeats)[1]
+    ours_s, board, ours_cpu, _, _ = side_by_side(deposit, 1, repeats)[1]
     steps = board.total_count()
     rows.append(dict(case=f"astra_2d_{n_grid}", impl="warp-cpu-deposit", threads=1, rays=dscene.n_rays, steps=steps,
                      seconds=ours_s, cpu_seconds=ours_cpu, steps_per_s=steps / ours_s,
