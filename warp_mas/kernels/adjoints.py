@@ -34,7 +34,7 @@ from typing import Any
 
 import warp as wp
 
-from .bresenham import bresenham_start, bresenham_step, cell_index
+from .bresenham import axis_strides, bresenham_advance, bresenham_start, cell_index
 from .records import mean_transmittance, record_count, record_sum, vec4d, vec4l
 from .exact import cell_of, optical_depth, sample_point
 from .walk import step_axis, step_cross, step_end, walk_begin, walk_misses
@@ -238,8 +238,9 @@ def bresenham_adjoint(
     t = wp.vec3(1.0, 1.0, 1.0)
     total = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
     active = int(0)
+    stride = axis_strides(s, shape)
+    c = cell_index(q, shape)
     for _step in range(n + 1):
-        c = cell_index(q, shape)
         t = wp.cw_mul(t, transmission[c])
         gc = value_grad[l, c]
         if gc[0] != 0.0 or gc[1] != 0.0 or gc[2] != 0.0:
@@ -248,7 +249,7 @@ def bresenham_adjoint(
                           wp.float64(gc[2]) * wp.float64(t[2]))
         if t[0] == 0.0 and t[1] == 0.0 and t[2] == 0.0:
             break
-        q, e = bresenham_step(q, e, d, s, n)
+        q, c, e = bresenham_advance(q, c, e, d, s, stride, n)
     if active == 0:
         return
 
@@ -260,8 +261,8 @@ def bresenham_adjoint(
     bypass = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
     bypass_sum = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
     opaque_cell = wp.vec3i(-1, -1, -1)
+    c = cell_index(q, shape)
     for _step in range(n + 1):
-        c = cell_index(q, shape)
         tr = transmission[c]
         gc = value_grad[l, c]
         t_prev = t
@@ -282,7 +283,7 @@ def bresenham_adjoint(
         wp.atomic_add(absorption_grad, c, grad)
         if t[0] == 0.0 and t[1] == 0.0 and t[2] == 0.0:
             break
-        q, e = bresenham_step(q, e, d, s, n)
+        q, c, e = bresenham_advance(q, c, e, d, s, stride, n)
     for ch in range(3):
         if opaque_cell[ch] >= 0:
             wp.atomic_add(absorption_grad, opaque_cell[ch], channel_vec(ch, float(-bypass_sum[ch])))

@@ -30,7 +30,7 @@ from typing import Any
 
 import warp as wp
 
-from .bresenham import bresenham_start, bresenham_step, cell_index
+from .bresenham import axis_strides, bresenham_advance, bresenham_start, cell_index
 from .records import to_record, vec4l, vec4d
 from .exact import clip_to_box
 from .shading import shade_cell, vec3l
@@ -190,7 +190,7 @@ def bresenham_update(
     walk (the paper's "continue the propagation from any position").
 
     The walk is ``warp_mas.kernels.bresenham.bresenham_deposit``'s (the same ``bresenham_start``
-    and ``bresenham_step``), carrying both
+    and ``bresenham_advance``), carrying both
     transmittances; each step writes only the difference of the two deposits (fixed-point
     integers), so the cells before the first changed one, where both are equal, get no atomic
     at all. The blackboard ends exactly as after ``sign=-1`` with the old and ``sign=+1`` with the
@@ -207,8 +207,9 @@ def bresenham_update(
     n_new = wp.int64(0)
     walked = wp.int64(0)
     zero = vec4l(wp.int64(0))
+    stride = axis_strides(s, shape)
+    c = cell_index(p, shape)
     for _step in range(n + 1):
-        c = cell_index(p, shape)
         walked += wp.int64(1)
         delta = zero
         if alive_old == 1:
@@ -227,7 +228,7 @@ def bresenham_update(
             wp.atomic_add(records, light, c, delta)
         if alive_old == 0 and alive_new == 0:
             break
-        p, e = bresenham_step(p, e, d, s, n)
+        p, c, e = bresenham_advance(p, c, e, d, s, stride, n)
     wp.atomic_add(steps, 0, n_old)
     wp.atomic_add(steps, 1, n_new)
     wp.atomic_add(steps, 2, walked)

@@ -72,13 +72,6 @@ def bresenham_advance(p: wp.vec3i, c: int, e: wp.vec3i, d: wp.vec3i, s: wp.vec3i
 
 
 @wp.func
-def bresenham_step(p: wp.vec3i, e: wp.vec3i, d: wp.vec3i, s: wp.vec3i, n: int):
-    """One step of the N-D Bresenham: the next cell and error terms."""
-    q, _c, f = bresenham_advance(p, 0, e, d, s, wp.vec3i(0), n)
-    return q, f
-
-
-@wp.func
 def diagonal_slot(da: int, db: int) -> int:
     """0 where ``db == da``, 1 where ``db == -da``, -1 off both diagonals."""
     if db == da:
