@@ -404,3 +404,15 @@ def test_an_exact_blackboard_left_uninitialised_is_written_whole():
     np.testing.assert_array_equal(reused.blackboard.transmittance_sum, fresh_sum)
     del reused
     host_buffers.release()
+
+
+@pytest.mark.parametrize("shape", [(1, 64), (64, 1), (1, 1), (1, 1, 9), (3, 1, 5)])
+def test_grids_thin_along_some_axes_split_and_keep_the_bits(shape):
+    """Grids that extend in fewer axes than they have (a row, a column, one cell) still choose
+    a split (by the sides of the axes they extend in) and give the one-thread bits."""
+    rng = np.random.default_rng(len(shape) * 100 + shape[-1])
+    a = np.where(rng.random(shape + (1,)) < 0.3, rng.uniform(0.1, 1.0, shape + (3,)), 0.0).astype(np.float32)
+    scene = wm.Scene(a, [wm.PointLight(tuple(0.5 * n for n in shape)), wm.PointLight(tuple(0.2 for _ in shape))])
+    one = wm.propagate(scene, device="cpu", threads=1)
+    for threads in (2, 3):
+        np.testing.assert_array_equal(wm.propagate(scene, device="cpu", threads=threads).shading, one.shading)

@@ -61,11 +61,18 @@ def candidate_splits(shape3) -> list[tuple[int, int, int]]:
 
 
 #: CPU cost of a deposit step under each split, relative to the plain deposit, by the number
-#: of axis pairs whose diagonals spill (measured at 3D 128^3, one thread, the splits and the
-#: plain deposit alternated: planes only under 1% -- a ray tests for spill cells only until it
-#: has left the planes --, one pair about 24%, all three about 37%; in 2D the one pair costs
-#: about 1%).
-SPLIT_COST = {0: 1.0, 1: 1.2, 3: 1.35}
+#: of axes the grid extends in and of axis pairs whose diagonals spill (measured at 3D 128^3
+#: and 2D 1024^2, one thread, the splits and the plain deposit alternated: planes only under
+#: 1% -- a ray tests for spill cells only until it has left the planes --; in 3D one pair
+#: about 24%, all three about 37%; in 2D the one pair about 1%).
+SPLIT_COST = {(2, 1): 1.01, (3, 1): 1.24, (3, 3): 1.37}
+
+
+def split_cost(axes) -> float:
+    """:data:`SPLIT_COST` of a split (its flagged axes are the axes the grid extends in); 1 for
+    planes only."""
+    pairs = diagonal_pairs(axes)
+    return 1.0 if pairs == 0 else SPLIT_COST[(sum(1 for a in axes if a), pairs)]
 
 
 def diagonal_pairs(axes) -> int:
@@ -89,7 +96,7 @@ def choose_split(grid, light_cells: np.ndarray, threads: int):
     best = None
     for axes in candidate_splits(volume_shape(grid)):
         work = tasks_of_all_rays(grid, light_cells, axes)
-        estimate = SPLIT_COST[diagonal_pairs(axes)] * makespan([w for w, _l, _ids in work], threads)
+        estimate = split_cost(axes) * makespan([w for w, _l, _ids in work], threads)
         if best is None or estimate < best[0]:
             best = (estimate, axes, work)
     return best[1], best[2]
