@@ -112,7 +112,7 @@ def test_orthant_groups_share_only_the_light_planes(make, lights, split):
     for k, (_w, l, ids) in enumerate(work):
         records = wp.zeros((1, ds.n_cells), dtype=kb.vec4l, device=DEVICE)
         spill = wp.zeros((1, spill_size(ds.shape3)), dtype=kb.vec4l, device=DEVICE)
-        wp.launch(kb.bresenham_deposit_split, dim=(1, len(ids)),
+        wp.launch(kb.bresenham_deposit, dim=(1, len(ids)),
                   inputs=[ds.transmission, ds.shape_vec, ds.light_cells[l:l + 1], ds.ray_ends,
                           wp.array(ids, dtype=wp.int32, device=DEVICE), wp.int64(1), wp.vec3i(*axes)],
                   outputs=[records, spill, wp.zeros((1, ds.n_rays), dtype=wp.int32, device=DEVICE)], device=DEVICE)

@@ -13,7 +13,7 @@ Group a light's rays by the side of ``L`` their end lies on along every axis the
 in, and by which of each pair of axes they move further along: 8 groups in 2D, 64 codes (48
 non-empty orders) in 3D. Two groups then share no cell except on the light's planes
 ``p_i == L_i`` and its diagonals ``|p_a - L_a| == |p_b - L_b|``. The deposit kernel
-(``warp_mas.kernels.bresenham.bresenham_deposit_split``, ``spill_index``) writes the cells of those
+(``warp_mas.kernels.bresenham.bresenham_deposit``, ``spill_index``) writes the cells of those
 planes and diagonals to a small ``spill`` array instead (``spill_size``: a few times the area
 of a face per light); each thread has its own, and they are added into the blackboard
 afterwards (integers: exact, in any order). The rest goes straight into the blackboard, and no
@@ -210,12 +210,12 @@ def cast_in_groups(transmission: wp.array, shape3, light_cells: wp.array, light_
         raise ValueError("the records must be a contiguous array")
     spills = [th.take_buffer((host.shape[0], spill_size(shape3), 4), host.dtype) for _ in range(workers)]
     spill_arrays = [wp.array(s, dtype=records.dtype, device=device, copy=False) for s in spills]
-    wp.load_module(kb.bresenham_deposit_split.module, device=device)
+    wp.load_module(kb.bresenham_deposit.module, device=device)
     ids_arrays = [wp.array(ids, dtype=wp.int32, device=device) for _w, _l, ids in work]
 
     def run(worker, k):
         _w, l, ids = work[k]
-        wp.launch(kb.bresenham_deposit_split, dim=(1, len(ids)),
+        wp.launch(kb.bresenham_deposit, dim=(1, len(ids)),
                   inputs=[transmission, shape_vec, light_cells[l:l + 1], ray_ends, ids_arrays[k], wp.int64(sign),
                           wp.vec3i(*axes)],
                   outputs=[records[l:l + 1], spill_arrays[worker][l:l + 1], ray_steps[l:l + 1]], device=device,

@@ -166,41 +166,18 @@ def bresenham_deposit(
     Every visited cell multiplies the ray's transmittance by its own ``1 - a`` and then writes
     the modulated ray to the blackboard (``sign`` = +1 adds it, -1 takes it back out). The ray
     ends at its boundary cell, or as soon as every channel is exactly zero.
-
     ``ray_steps[l, ray_ids[r]]`` receives the number of cells the ray wrote (the work count,
-    without a pass over the blackboard). ``split_axes`` and ``spill`` are not read (they are
-    the arguments of ``bresenham_deposit_split``, which callers may launch instead).
-    """
-    l, r = wp.tid()
-    home = light_cells[l]
-    ray = ray_ids[r]
-    d, s, n, e = bresenham_start(home, ray_ends[ray])
-    ray_steps[l, ray] = march_to_end(transmission, records, l, cell_index(home, shape), e, d, s, axis_strides(s, shape),
-                                     n, 0, wp.vec3(1.0, 1.0, 1.0), float(sign) * FIXED_SCALE, sign)
+    without a pass over the blackboard).
 
-
-@wp.kernel(enable_backward=False)
-def bresenham_deposit_split(
-    transmission: wp.array(dtype=wp.vec3),
-    shape: wp.vec3i,
-    light_cells: wp.array(dtype=wp.vec3i),
-    ray_ends: wp.array(dtype=wp.vec3i),
-    ray_ids: wp.array(dtype=wp.int32),
-    sign: wp.int64,
-    split_axes: wp.vec3i,
-    records: wp.array2d(dtype=vec4l),
-    spill: wp.array2d(dtype=vec4l),
-    ray_steps: wp.array2d(dtype=wp.int32),
-):
-    """``bresenham_deposit`` for one group of rays on a CPU thread: a cell that lies on the light
-    cell's plane across an axis flagged in ``split_axes`` (or, flagged 2, on a diagonal:
+    With an axis flagged in ``split_axes`` (one group of rays on a CPU thread), a cell that lies
+    on the light cell's plane across a flagged axis (or, flagged 2, on a diagonal:
     ``spill_index``) writes to ``spill`` instead of ``records``. Rays that end on different
     sides of those planes then share no other cell, so CPU threads can cast them at once
-    (``warp_mas.orthants``).
-
-    A ray that has left every flagged plane never comes back (it moves one way along each
-    axis), so with planes only (no 2 in ``split_axes``) the rest of the ray is the plain
-    deposit (``march_to_end``); diagonals it may meet again, and then every cell is tested."""
+    (``warp_mas.orthants``). A ray that has left every flagged plane never comes back (it moves
+    one way along each axis), so with planes only (no 2 in ``split_axes``) the rest of the ray
+    is the plain deposit (``march_to_end``); diagonals it may meet again, and then every cell is
+    tested. With no axis flagged the whole ray is the plain deposit (``spill`` is not read).
+    """
     l, r = wp.tid()
     home = light_cells[l]
     ray = ray_ids[r]
@@ -208,12 +185,13 @@ def bresenham_deposit_split(
     stride = axis_strides(s, shape)
     scale = float(sign) * FIXED_SCALE
     planes_only = split_axes[0] < 2 and split_axes[1] < 2 and split_axes[2] < 2
+    spilling = split_axes[0] != 0 or split_axes[1] != 0 or split_axes[2] != 0
     p = home
     c = cell_index(p, shape)
     t = wp.vec3(1.0, 1.0, 1.0)
     k = int(0)
     steps = int(-1)
-    while True:  # while a cell may spill
+    while spilling:  # while a cell may spill
         t = wp.cw_mul(t, transmission[c])
         record = scaled_record(t, scale, sign)
         slot = spill_index(p, home, split_axes, shape)
