@@ -29,7 +29,9 @@ each (2 with --quick, else 5), after a warm-up (compilation excluded). Rows:
   2048^2. ``visits`` is the number of weights in ASTRA's projection matrix (pixels the lines
   cross: ASTRA follows each whole line across the grid, so past the light too),
   ``visits_per_s`` over one forward projection; beside it our Bresenham ``steps_per_s`` on
-  one thread (the deposit alone, as the ASTRA projection holds no shading) and per core.
+  one thread (the deposit alone, as the ASTRA projection holds no shading) and per core; at
+  512^2 also exact mode's gather alone, in cells its segments cross per second (cells jumped
+  across in empty bricks count: not loop iterations).
 
 Cases: 3D 128^3 exact and Bresenham (one light), 2D 1024^2 Bresenham, ``vjp`` at 2D 512^2
 exact, a 512^2 camera view of a 128^3 scene; ``--quick`` shrinks them.
@@ -347,7 +349,7 @@ def _astra_geometry(n: int, light_yx):
     return np.array([[sx, sy, dx, dy, ux, uy] for dy, dx, uy, ux in edges], dtype=np.float64)
 
 
-def astra_case(n_grid: int, repeats: int) -> list[dict]:
+def astra_case(n_grid: int, repeats: int, exact: bool = False) -> list[dict]:
     try:
         import astra
     except ImportError as exc:
@@ -390,7 +392,35 @@ def astra_case(n_grid: int, repeats: int) -> list[dict]:
     rows.append(dict(case=f"astra_2d_{n_grid}", impl="ratio", of="warp-cpu-deposit steps/s / astra visits/s",
                      metric="per core", value=(steps / ours_s) / (visits / seconds),
                      cpu_ratio=(steps / ours_cpu) / (visits / cpu), target=">= 1"))
+    if exact:
+        rows += _astra_exact_rows(scene, n_grid, repeats, visits / seconds)
     return rows
+
+
+def _astra_exact_rows(scene, n_grid: int, repeats: int, astra_visits_per_s: float) -> list[dict]:
+    """Exact mode's gather alone (no shading), one thread, beside ASTRA: ``crossed`` is the
+    cells its segments cross (``propagate.exact_work``: the L1 distance from the light's cell
+    to each cell, plus one). The march jumps across empty bricks and skips what lies outside
+    the absorbing box, so it iterates fewer times than that: these are cells covered per
+    second, not loop iterations (which no counter measures)."""
+    from warp_mas.propagate import exact_work
+
+    dscene = DeviceScene(scene, "cpu", threads=1)
+    _ = dscene.extinction, dscene.bricks, dscene.box_lo, dscene.all_cells
+
+    def gather(_t):
+        board = Blackboard(1, dscene.grid, dscene.device, floating=True, zeroed=False)
+        cast(dscene, board, "exact", 1)
+        return board
+
+    ours_s, _board, ours_cpu, _, _ = side_by_side(gather, 1, repeats)[1]
+    crossed = exact_work(dscene, None, 1)
+    return [dict(case=f"astra_2d_{n_grid}", impl="warp-cpu-exact-gather", threads=1, cells=dscene.n_cells,
+                 crossed=crossed, seconds=ours_s, cpu_seconds=ours_cpu, crossed_per_s=crossed / ours_s),
+            dict(case=f"astra_2d_{n_grid}", impl="ratio", of="warp-cpu-exact cells crossed/s / astra visits/s",
+                 metric="per core", value=(crossed / ours_s) / astra_visits_per_s, target="report",
+                 note="cells crossed, counting those jumped across in empty bricks and outside the absorbing "
+                      "box: not march iterations, which are far fewer (docs/threads.md)")]
 
 
 def run(quick: bool = False, device: str = "cpu", threads: int | None = None) -> list[dict]:
@@ -410,7 +440,7 @@ def run(quick: bool = False, device: str = "cpu", threads: int | None = None) ->
         rows += case_rows
     rows += numpy_ratio_case(n, 5)
     for n_grid in ((512,) if quick else (512, 2048)):
-        rows += astra_case(n_grid, repeats)
+        rows += astra_case(n_grid, repeats, exact=n_grid == 512)  # a 2048^2 exact pass is 7 s
     return rows
 
 
