@@ -234,7 +234,7 @@ def threads_case(name: str, quick: bool, n: int, repeats: int) -> list[dict]:
 def ceiling_worker(name: str, quick: bool):
     """One process of :func:`ceiling_case`: build the job, time one call (``ready <seconds>``),
     then for every line ``K`` on stdin run the job ``K`` times on one thread and print the
-    median seconds per call; ``quit`` ends it."""
+    median seconds per call, until stdin ends."""
     import statistics
     import sys
 
@@ -244,8 +244,6 @@ def ceiling_worker(name: str, quick: bool):
     fn(1)
     print(f"ready {time.perf_counter() - start}", flush=True)
     for line in sys.stdin:
-        if line.strip() == "quit":
-            return
         calls = []
         for _ in range(int(line)):
             start = time.perf_counter()
@@ -289,10 +287,9 @@ def ceiling_case(name: str, quick: bool, n: int, rounds: int = 5) -> dict:
         for _ in range(rounds):
             alone.append(run(procs[:1], calls)[0])
             together.append(run(procs, calls))
-        for proc in procs:
-            proc.stdin.write("quit\n")
-            proc.stdin.flush()
     finally:
+        for proc in procs:
+            proc.stdin.close()  # end of input: the worker's loop ends, and so does the worker
         for proc in procs:
             try:
                 proc.wait(timeout=30)
