@@ -12,6 +12,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import warp as wp
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 import warp_mas as wm
 from warp_mas import host_buffers
@@ -98,11 +100,17 @@ def test_orthant_groups_share_only_the_light_planes(make, lights, split):
     back gives the unsplit cast. This is what lets threads cast them at once without racing
     (a race would only show now and then)."""
     scene = make(lights)
-    ds = DeviceScene(scene, DEVICE, threads=1)
-    splits = candidate_splits(ds.shape3)
+    splits = candidate_splits(DeviceScene(scene, DEVICE, threads=1).shape3)
     if split >= len(splits):
         pytest.skip("no such split in 2D")
-    axes = splits[split]
+    assert_groups_write_apart(scene, splits[split])
+
+
+def assert_groups_write_apart(scene, axes):
+    """Cast every (light, group) task of the split ``axes`` alone: no two write the same record,
+    nothing on a flagged light plane goes to the records, and each task's spill put back gives
+    its rays cast without a split."""
+    ds = DeviceScene(scene, DEVICE, threads=1)
     work = tasks(ds.light_cells_np, ds.ray_ends_np, np.arange(ds.n_rays, dtype=np.int32), axes)
     assert sum(len(ids) for _w, _l, ids in work) == ds.n_lights * ds.n_rays
     cached = tasks_of_all_rays(scene.shape, ds.light_cells_np, axes)  # what a full cast uses
@@ -416,3 +424,35 @@ def test_grids_thin_along_some_axes_split_and_keep_the_bits(shape):
     one = wm.propagate(scene, device="cpu", threads=1)
     for threads in (2, 3):
         np.testing.assert_array_equal(wm.propagate(scene, device="cpu", threads=threads).shading, one.shading)
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1), dims=st.sampled_from([2, 3]), split=st.integers(0, 2),
+       threads=st.integers(2, 5))
+def test_every_split_casts_the_bits_of_the_plain_deposit(seed, dims, split, threads):
+    """Random grids, materials and light positions (lights on a cell centre included, where the
+    planes and diagonals through it matter most), each candidate split forced: its groups write
+    apart, and the threads' cast (orthant tasks, spills, the planes put back) gives the plain
+    one-thread deposit's records and ray steps, bit for bit."""
+    rng = np.random.default_rng(seed)
+    shape = tuple(int(n) for n in rng.integers(1, 17 if dims == 3 else 33, size=dims))
+    kind = rng.integers(0, 4, size=shape)
+    a = np.zeros(shape + (3,), np.float32)
+    a[kind == 1] = 1.0
+    a[kind == 2] = rng.uniform(0.0, 1.0, size=(int((kind == 2).sum()), 3))
+    a[rng.random(shape) < 0.6] = 0.0
+    position = rng.uniform(0.0, 1.0, dims) * np.array(shape)
+    if rng.random() < 0.5:  # on a cell centre: rays along the planes and diagonals through it
+        position = np.floor(position) + 0.5
+    scene = wm.Scene(a, [wm.PointLight(tuple(float(v) for v in position))])
+    plain = wm.propagate(scene, device="cpu", threads=1)
+    splits = candidate_splits(DeviceScene(scene, "cpu", threads=1).shape3)
+    axes = splits[min(split, len(splits) - 1)]
+    assert_groups_write_apart(scene, axes)  # a missed spill would race only now and then
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr("warp_mas.orthants.choose_split",
+                      lambda grid, cells, _threads: (axes, tasks_of_all_rays(grid, cells, axes)))
+        forced = wm.propagate(scene, device="cpu", threads=threads)
+    np.testing.assert_array_equal(forced.blackboard.records.numpy(), plain.blackboard.records.numpy())
+    assert forced.stats["work"] == plain.stats["work"]
+    np.testing.assert_array_equal(forced.shading, plain.shading)
