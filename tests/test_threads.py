@@ -453,6 +453,9 @@ def test_every_split_casts_the_bits_of_the_plain_deposit(seed, dims, split, thre
         patch.setattr("warp_mas.orthants.choose_split",
                       lambda grid, cells, _threads: (axes, tasks_of_all_rays(grid, cells, axes)))
         forced = wm.propagate(scene, device="cpu", threads=threads)
+    for kept in th._buffers.values():  # the spills are zero again, for the next cast
+        for buffer in kept:
+            assert not buffer.any()
     np.testing.assert_array_equal(forced.blackboard.records.numpy(), plain.blackboard.records.numpy())
     assert forced.stats["work"] == plain.stats["work"]
     np.testing.assert_array_equal(forced.shading, plain.shading)

@@ -190,6 +190,28 @@ def _reduce_planes(records: np.ndarray, spills: list[np.ndarray], light_cells: n
                 base += size
 
 
+def _combine_spills(spills: list[np.ndarray], shape3, axes, threads: int) -> np.ndarray:
+    """Add every spill (``(n_lights, spill_size, 4)``) into the first, zeroing the others, in
+    slices on ``threads`` threads, so that one pass scatters them into the blackboard instead of
+    one serial pass per thread. Only the part a split can write is read: the planes, and the
+    diagonals when a pair is flagged (integers: exact in any order)."""
+    first = spills[0]
+    if len(spills) == 1:
+        return first
+    n = [int(v) for v in shape3]
+    used = n[1] * n[2] + n[0] * n[2] + n[0] * n[1] if diagonal_pairs(axes) == 0 else first.shape[1]
+    pieces = th.bounds(used, max(1, threads))
+
+    def add(_worker, k):
+        lo, hi = pieces[k]
+        for other in spills[1:]:
+            np.add(first[:, lo:hi], other[:, lo:hi], out=first[:, lo:hi])
+            other[:, lo:hi].fill(0)
+
+    th.run_pieces(len(pieces), add, max(1, threads))
+    return first
+
+
 def cast_in_groups(transmission: wp.array, shape3, light_cells: wp.array, light_cells_np: np.ndarray,
                    ray_ends: wp.array, ray_ends_np: np.ndarray, ray_ids: wp.array, sign: int,
                    records: wp.array, ray_steps: wp.array, threads: int, grid=None):
@@ -222,7 +244,7 @@ def cast_in_groups(transmission: wp.array, shape3, light_cells: wp.array, light_
                   record_tape=False)
 
     th.run_pieces(len(work), run, workers)
-    _reduce_planes(host, spills, light_cells_np, shape3, axes)
+    _reduce_planes(host, [_combine_spills(spills, shape3, axes, workers)], light_cells_np, shape3, axes)
     del spill_arrays
     for s in spills:
         th.give_back_buffer(s)
