@@ -29,7 +29,8 @@ def kernel_modules() -> list[str]:
     for info in pkgutil.walk_packages([str(root)], prefix="warp_mas."):
         path = root.joinpath(*info.name.split(".")[1:])
         source = path.with_suffix(".py") if not info.ispkg else path / "__init__.py"
-        if source.exists() and ("@wp.kernel" in source.read_text() or "wp.kernel(" in source.read_text()):
+        text = source.read_text() if source.exists() else ""
+        if "@wp.kernel" in text or "wp.kernel(" in text:
             names.append(info.name)
     return sorted(names)
 
