@@ -148,6 +148,9 @@ def launch_shade(dscene: DeviceScene, blackboard: Blackboard, radiance: wp.array
     scale, factor = constants
     if shading is None:
         shading = wp.empty(0, dtype=wp.vec3, device=dscene.device)
+    elif per_light.shape[0] == 1 and per_light.ptr == shading.ptr:
+        # one light whose hard shading is the combined shading (``shade``): one store per cell
+        per_light = wp.empty((0, dscene.n_cells), dtype=wp.vec3, device=dscene.device)
     parallel_launch(
         ks.shade,
         dim=(nz * ny, (nx + span - 1) // span),

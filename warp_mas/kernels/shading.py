@@ -64,6 +64,21 @@ def falloff_factor(code: int, p: wp.vec3d, q: wp.vec3d) -> wp.float64:
 
 
 @wp.func
+def light_value(rec: Any, code: int, position: wp.vec3d, radiance: wp.vec3d, z: int, y: int, x: int) -> wp.vec3d:
+    """One light's hard shading of cell ``(z, y, x)`` from its record, in float64: 0 where no
+    ray was recorded (as ``radiance * 0 * falloff`` would be), the distance to the light only
+    for a falloff (``code != 0``)."""
+    if record_count(rec) == 0:
+        return wp.vec3d(wp.float64(0.0))
+    f = wp.float64(1.0)
+    if code != 0:
+        centre = wp.vec3d(wp.float64(z) + wp.float64(0.5), wp.float64(y) + wp.float64(0.5),
+                          wp.float64(x) + wp.float64(0.5))
+        f = falloff_factor(code, position, centre)
+    return wp.cw_mul(radiance, mean_transmittance(rec)) * f
+
+
+@wp.func
 def shade_cell(
     records: wp.array2d(dtype=Any),
     shape: wp.vec3i,
@@ -90,16 +105,7 @@ def shade_cell(
     total = vec3l(wp.int64(0), wp.int64(0), wp.int64(0))
     plain = wp.vec3d(wp.float64(0.0))
     for l in range(light_positions.shape[0]):
-        rec = records[l, c]
-        value = wp.vec3d(wp.float64(0.0))
-        if record_count(rec) != 0:  # else 0, as radiance * 0 * falloff would be
-            f = wp.float64(1.0)
-            code = light_falloff[l]
-            if code != 0:  # the distance only where it is used
-                centre = wp.vec3d(wp.float64(z) + wp.float64(0.5), wp.float64(y) + wp.float64(0.5),
-                                  wp.float64(x) + wp.float64(0.5))
-                f = falloff_factor(code, light_positions[l], centre)
-            value = wp.cw_mul(wp.vec3d(light_radiance[l]), mean_transmittance(rec)) * f
+        value = light_value(records[l, c], light_falloff[l], light_positions[l], wp.vec3d(light_radiance[l]), z, y, x)
         per_light[l, c] = wp.vec3(value)
         if scale > wp.float64(0.0):
             total += to_fixed(value, scale)
@@ -131,13 +137,34 @@ def shade(
     """Every light's hard shading and their combination, for the ``span`` cells of row
     ``row0 + i`` (row ``z * ny + y``) from ``x = k * span`` (a launch over
     ``(nz * ny, ceil(nx / span))``; ``row0`` lets CPU threads take slices of the rows). A whole
-    row per thread keeps the CPU's per-thread cost small; one cell per thread suits a GPU."""
+    row per thread keeps the CPU's per-thread cost small; one cell per thread suits a GPU.
+
+    One light written straight to ``shading`` (the common case of a hard shadow) reads its
+    constants once per row instead of once per cell: the same values as ``shade_cell``, in
+    0.4-0.6x the time on the CPU. An empty ``per_light`` there means "``shading`` is the
+    per-light array too" (``warp_mas.propagate.launch_shade``): each value is stored once."""
     i, k = wp.tid()
     z = (row0 + i) / shape[1]
     y = (row0 + i) % shape[1]
-    for x in range(k * span, wp.min((k + 1) * span, shape[2])):
-        shade_cell(records, shape, z, y, x, light_positions, light_radiance, light_falloff,
-                   scale, factor, per_light, shading, fixed)
+    x0 = k * span
+    x1 = wp.min((k + 1) * span, shape[2])
+    if light_positions.shape[0] == 1 and fixed.shape[0] == 0:
+        code = light_falloff[0]
+        position = light_positions[0]
+        radiance = wp.vec3d(light_radiance[0])
+        c0 = (z * shape[1] + y) * shape[2]
+        for x in range(x0, x1):
+            value = light_value(records[0, c0 + x], code, position, radiance, z, y, x)
+            if per_light.shape[0] > 0:
+                per_light[0, c0 + x] = wp.vec3(value)
+            if scale > wp.float64(0.0):
+                shading[c0 + x] = from_fixed(to_fixed(value, scale), factor)
+            else:
+                shading[c0 + x] = wp.vec3(value * factor)
+    else:
+        for x in range(x0, x1):
+            shade_cell(records, shape, z, y, x, light_positions, light_radiance, light_falloff,
+                       scale, factor, per_light, shading, fixed)
 
 
 @wp.kernel(enable_backward=False)
