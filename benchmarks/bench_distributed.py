@@ -89,7 +89,7 @@ def run(quick: bool = False, device: str = "cpu"):
             yield dict(case=case, impl=name, workers=res.stats["workers"], grid=list(scene.shape), lights=LIGHTS,
                        method="exact", seconds=best[name], tasks=res.stats["tasks"],
                        task_seconds=res.stats["task_seconds"], task_cpu_seconds=res.stats["task_cpu_seconds"],
-                       scatter_seconds=res.stats["scatter_seconds"],
+                       share_seconds=res.stats["share_seconds"],
                        equal_to_local=bool(np.array_equal(res.shading, local.shading)))
         one = results["dask-1-worker"]
         yield dict(case="overhead", impl="from_80^3", workers=1, tasks=one.stats["tasks"],

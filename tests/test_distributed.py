@@ -88,25 +88,26 @@ def test_one_light(client):
     np.testing.assert_array_equal(remote.per_light, local.per_light)
 
 
-def test_the_scene_is_scattered_once_to_every_worker(client, monkeypatch):
+def test_the_scene_goes_to_the_cluster_once_as_a_key_that_can_be_recomputed(client, monkeypatch):
     scene = scene_with_lights((8, 9, 10), 6, seed=4)
     scattered, submitted = [], []
     real_scatter, real_submit = client.scatter, client.submit
 
     def scatter(data, **kwargs):
-        scattered.append((data, kwargs))
+        scattered.append(data)
         return real_scatter(data, **kwargs)
 
     def submit(fn, *args, **kwargs):
-        submitted.append(args)
+        submitted.append((fn, args))
         return real_submit(fn, *args, **kwargs)
 
     monkeypatch.setattr(client, "scatter", scatter)
     monkeypatch.setattr(client, "submit", submit)
     wmd.propagate_on(client, scene, method="exact", device=DEVICE, batch_lights=1)
-    assert len(scattered) == 1 and scattered[0][0] is scene and scattered[0][1]["broadcast"] is True
-    assert len(submitted) >= 6
-    assert not any(isinstance(arg, wm.Scene) for args in submitted for arg in args)  # a future, not a copy
+    assert scattered == []  # a scattered key lost with its worker could not be computed again
+    carrying = [fn for fn, args in submitted if any(isinstance(arg, wm.Scene) for arg in args)]
+    assert carrying == [wmd._scene_task]  # one task holds the scene; the others get a future
+    assert len(submitted) >= 7
     assert set(client.run(_cached).values()) == {0}  # the workers let the scene's device arrays go
 
 
@@ -303,8 +304,13 @@ def test_a_worker_killed_mid_animation_changes_no_frame(client, tmp_path):
 
     def kill_after_the_first_frame(line):
         if not killed:
-            busy = [addr for addr, keys in client.processing().items() if keys]
-            victim = busy[0] if busy else next(iter(pids))
+            # a worker with a piece of frames to lose: running one, or holding one's result that
+            # the client has not fetched yet (either way the scheduler must run it again)
+            busy = [addr for addr, keys in client.processing().items()
+                    if any(str(k).startswith("warp-mas-frames-") for k in keys)]
+            holding = [addr for key, addrs in client.who_has().items()
+                       if str(key).startswith("warp-mas-frames-") for addr in addrs]
+            victim = (busy + holding + list(pids))[0]
             os.kill(pids[victim], signal.SIGKILL)
             killed.append(pids[victim])
 

@@ -3,7 +3,7 @@
 Two kinds of work split cleanly over the workers of a cluster:
 
 * **lights** -- each light's hard shading is independent of the others', and their combined
-  shading is a sum. :func:`propagate_on` scatters the scene to every worker once, sends the
+  shading is a sum. :func:`propagate_on` puts the scene on the cluster once (:func:`share_scene`), sends the
   lights out in contiguous batches, and adds the batches' combined shadings in a tree of
   reduction tasks on the workers. The sums are the fixed-point integers of
   ``warp_mas.kernels.shading`` (one scale for all the scene's lights), so any grouping of the
@@ -22,7 +22,8 @@ oversubscribing them.
 Faults: the tasks are pure (their result depends on their arguments only; an animation task
 returns its frames and writes no file: the client writes every file, through one output
 transaction), so when a worker dies the scheduler runs its tasks again elsewhere and each
-batch of lights still enters the reduction exactly once.
+batch of lights still enters the reduction exactly once. The scene is a task's result too, so a
+lost copy of it is computed again (:func:`share_scene`).
 
 ``dask.distributed`` is an optional dependency (``pip install "warp-mas[distributed]"``),
 imported only by these functions.
@@ -101,9 +102,14 @@ def _available_bytes() -> int:
 # -- on the workers -----------------------------------------------------------------------------
 
 #: The worker's device copy of the scene it was last given: ``(scene, device, DeviceScene)``.
-#: Tasks of one run share it (the scene object is the scattered one, the same for every task on
-#: that worker), so the grids are uploaded once per worker, not once per task.
+#: Tasks of one run share it (the scene object is the shared key's value, the same for every task
+#: on that worker), so the grids are uploaded once per worker, not once per task.
 _CACHE: dict = {}
+
+
+def _scene_task(scene):
+    """The scene itself: as a task's result it is a key the scheduler can compute again."""
+    return scene
 
 
 def _worker_setup():
@@ -196,6 +202,28 @@ def _whole_task(scene, method, combine, samples, device, per_light):
 # -- on the client ------------------------------------------------------------------------------
 
 
+def share_scene(client, scene, run: str):
+    """``scene`` on the cluster as one key that every task of run ``run`` takes, and that
+    survives the loss of any worker.
+
+    Not ``client.scatter``: a scattered key lost with the last worker holding it is gone for
+    good, and Dask's active memory manager (on by default) drops the extra copies of a key that
+    no task is waiting for, so even a broadcast scatter can end up on one worker. A key that a
+    task computed is computed again elsewhere (the scheduler keeps the task, with the pickled
+    scene in it). Workers fetch it from one another when their first task needs it. Returns the
+    future and the seconds until one worker held it."""
+    import warnings
+
+    from distributed import wait
+
+    start = time.perf_counter()
+    with warnings.catch_warnings():  # the scene is in the graph once, on purpose
+        warnings.filterwarnings("ignore", message="Sending large graph")
+        future = client.submit(_scene_task, scene, key=f"warp-mas-scene-{run}", pure=False)
+    wait([future])
+    return future, time.perf_counter() - start
+
+
 def propagate_on(client, scene, method=None, combine=None, *, samples=None, device=None, per_light: bool = True,
                  progress=None, batch_lights: int | None = None, max_gather_bytes: int | None = None):
     """``wm.propagate`` with the lights spread over the workers of a Dask cluster.
@@ -223,7 +251,7 @@ def propagate_on(client, scene, method=None, combine=None, *, samples=None, devi
         workers. ``stats``: ``seconds``, ``work``, ``full``, ``device`` (the devices used),
         ``workers``, ``tasks``, ``task_seconds`` (wall time, summed over tasks),
         ``task_cpu_seconds`` (the tasks' own CPU time: below ``task_seconds`` when the workers'
-        threads wait for a core or a GPU; None for a one-light scene), ``scatter_seconds``.
+        threads wait for a core or a GPU; None for a one-light scene), ``share_seconds``.
     """
     from .propagate import combine_constants, resolve_settings
     from .kernels.shading import FALLOFF_CODES
@@ -249,9 +277,8 @@ def propagate_on(client, scene, method=None, combine=None, *, samples=None, devi
     n_workers = _n_workers(client)
     batches = light_batches(n_lights, n_workers, n_cells, batch_lights, per_light=per_light)
     start = time.perf_counter()
-    scene_future = client.scatter(scene, broadcast=True, hash=False)
-    scatter_seconds = time.perf_counter() - start
     run = uuid.uuid4().hex[:8]
+    scene_future, share_seconds = share_scene(client, scene, run)
     futures = []
     try:
         if n_lights == 1:
@@ -276,7 +303,7 @@ def propagate_on(client, scene, method=None, combine=None, *, samples=None, devi
             lights = lights.reshape((n_lights,) + grid + (3,))
     finally:
         # stop what still runs (an error or an interrupt here); finished results and the
-        # scattered scene are released with their last reference
+        # shared scene are released with their last reference
         unfinished = [f for f in futures if not f.done()]
         if unfinished:
             client.cancel(unfinished)
@@ -284,7 +311,7 @@ def propagate_on(client, scene, method=None, combine=None, *, samples=None, devi
         _release_on_workers(client)
     stats = {"seconds": time.perf_counter() - start, "work": out["work"], "full": True,
              "device": ", ".join(sorted(out["devices"])), "workers": n_workers, "tasks": len(batches),
-             "task_seconds": out["seconds"], "task_cpu_seconds": out["cpu_seconds"], "scatter_seconds": scatter_seconds}
+             "task_seconds": out["seconds"], "task_cpu_seconds": out["cpu_seconds"], "share_seconds": share_seconds}
     return Result(shading=shading, per_light=lights, blackboard=None, method=method, combine=combine,
                   lights=list(scene.lights), voxel_size=scene.voxel_size, origin=tuple(scene.origin),
                   name=scene.name, samples=samples, stats=stats)
@@ -487,7 +514,7 @@ def animate_on(client, scene, outdir, *, method=None, combine=None, samples=None
         from distributed import as_completed
 
         temps = reserve_outputs(outputs, stem, chosen, write_exr=write_exr, preview=preview)
-        scene_future = client.scatter(scene, broadcast=True, hash=False)
+        scene_future, _ = share_scene(client, scene, run)
         if preview is not None and settings["look"]["exposure"] == "auto":
             # one exposure for every frame, measured on the first, as locally
             settings["look"] = client.submit(_look_task, scene_future, chosen[0], settings, pure=False,
