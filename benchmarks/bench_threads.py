@@ -22,7 +22,8 @@ each (2 with --quick, else 5), after a warm-up (compilation excluded). Rows:
   share only the machine (caches, memory bandwidth, other tenants), so no split over threads
   can beat it; the ratio row's ``ceiling`` repeats it and ``of_ceiling`` = speedup / ceiling;
 * ``numpy`` and the whole ``propagate`` / NumPy ratio at 2D 512^2, on one thread (goal >= 10)
-  and on N threads;
+  and on N threads, each in its steady state, and on one thread right after a NumPy run
+  (caches cold: :func:`numpy_ratio_case`);
 * ``astra``: ASTRA Toolbox's CPU ``line_fanflat`` projector (``pip install astra-toolbox``;
   the rows are skipped when it is missing) on the rays of Bresenham mode: from the light to
   every boundary cell centre (four flat fan-beam detectors, one on each edge), 2D 512^2 and
@@ -305,27 +306,43 @@ def ceiling_case(name: str, quick: bool, n: int, rounds: int = 5) -> dict:
 
 
 def numpy_ratio_case(n: int, repeats: int) -> list[dict]:
-    """The whole ``propagate`` against the NumPy baseline at 2D 512^2 (one light). NumPy runs
-    just before every one-thread run, so the per-round ratios (:func:`round_ratio`) pair runs
-    next to each other in time."""
+    """The whole ``propagate`` against the NumPy baseline at 2D 512^2 (one light), each in its
+    steady state: before each one-thread round NumPy runs twice (the first untimed) and
+    ``propagate`` once right after it (timed, the ``after_numpy`` row), then the timed
+    ``propagate`` runs of the round; the per-round ratios (:func:`round_ratio`) pair runs next
+    to each other in time.
+
+    Why both: NumPy's run pushes hundreds of MB through the allocator and the caches, so a
+    ``propagate`` right after it finds its 17 MB (blackboard, grids, output) in none of them
+    and is ~30% slower, even in its Python parts; NumPy is not slowed by a run of ours. The
+    steady state is what a caller that runs either again and again sees."""
     scene = room_2d(512, 1)
-    numpy_rounds = []
+    numpy_rounds, after_numpy = [], []
 
-    def numpy_run(t):
+    def numpy_run():
+        bresenham_blackboard(scene.absorption, scene.light_positions, np.float32)
+
+    def before(t):
         if t == 1:
+            numpy_run()
             start = time.perf_counter()
-            bresenham_blackboard(scene.absorption, scene.light_positions, np.float32)
+            numpy_run()
             numpy_rounds.append(time.perf_counter() - start)
+            start = time.perf_counter()
+            wm.propagate(scene, device="cpu", threads=1)
+            after_numpy.append(time.perf_counter() - start)
 
-    numpy_run(1)  # warm-up
-    numpy_rounds.clear()
-    timings = side_by_side(lambda t: wm.propagate(scene, device="cpu", threads=t), n, repeats, before=numpy_run)
+    numpy_run()  # warm-up
+    timings = side_by_side(lambda t: wm.propagate(scene, device="cpu", threads=t), n, repeats, before=before)
     rows = [dict(case="2d_512_1light", impl="numpy", threads=1, seconds=min(numpy_rounds))]
     rows += rows_of("2d_512_1light", timings, steps=timings[1][1].stats["work"], method="bresenham")
     for t, (seconds, _, cpu, _path, rounds) in timings.items():
         rows.append(dict(case="2d_512_1light", impl="ratio", of=f"warp-cpu(threads={t})/numpy", metric="speedup",
                          value=round_ratio(numpy_rounds, rounds), best_of=min(numpy_rounds) / seconds,
                          target=">= 10 on one thread" if t == 1 else "report"))
+    rows.append(dict(case="2d_512_1light", impl="ratio", of="warp-cpu(threads=1, right after numpy)/numpy",
+                     metric="speedup", value=round_ratio(numpy_rounds, after_numpy),
+                     best_of=min(numpy_rounds) / min(after_numpy), target="report: caches cold"))
     return rows
 
 
