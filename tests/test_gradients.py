@@ -152,6 +152,28 @@ def test_engine_forward_equals_propagate(grid, method, samples):
     np.testing.assert_array_equal(state.per_light.numpy().reshape(result.per_light.shape), result.per_light)
 
 
+@pytest.mark.parametrize("grid", [(9, 11), (5, 6, 7)])
+def test_engine_bresenham_multiplies_by_factors_above_one(grid):
+    """The engine takes any device absorption (no range check in an optimisation loop), so a
+    cell's factor ``1 - a`` can exceed 1 in one channel and be exactly 1 in the others. The
+    deposit's clear-cell shortcut must still multiply there: its records equal the NumPy
+    baseline's float32 products (to the fixed-point floor)."""
+    rng = np.random.default_rng(8)
+    scene = random_scene(rng, grid)
+    absorption = scene.absorption.copy()
+    cells = rng.random(grid) < 0.3
+    absorption[cells] = 0.0
+    absorption[cells, int(rng.integers(3))] = -0.25  # factor 1.25 in one channel, 1 in two
+    engine = DifferentiablePropagation(scene, "bresenham", device=DEVICE)
+    state = engine.forward(engine.absorption_array(absorption))
+    records = state.blackboard.records.numpy().reshape((len(scene.lights),) + grid + (4,))
+    tsum, count, _ = bresenham_blackboard(absorption, scene.light_positions, np.float32)
+    np.testing.assert_array_equal(records[..., 3], count)
+    floor = count[..., None] * 2.0**-40  # each deposit truncated to a multiple of 2**-40
+    assert np.all(np.abs(records[..., :3] / 2.0**40 - tsum) <= 1e-6 * np.abs(tsum) + floor)
+    assert (tsum[count > 0] / count[count > 0][:, None]).max() > 1.0  # rays did gain in the factor-1.25 cells
+
+
 @pytest.mark.parametrize("grid,samples", [((6, 7), 1), ((6, 7), 4), ((3, 4, 5), 2)])
 def test_exact_reference_matches_the_kernel(grid, samples):
     scene = random_scene(np.random.default_rng(4), grid, falloff=["inverse_square", "none"])
