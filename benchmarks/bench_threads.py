@@ -21,6 +21,8 @@ each (2 with --quick, else 5), after a warm-up (compilation excluded). Rows:
   process alone (alternated over five rounds, the median of the rounds' ratios). They
   share only the machine (caches, memory bandwidth, other tenants), so no split over threads
   can beat it; the ratio row's ``ceiling`` repeats it and ``of_ceiling`` = speedup / ceiling;
+* ``warp-cpu-deposit`` (Bresenham cases): the deposit alone, 1 and N threads, and its ratio
+  (:func:`deposit_case`): the split without the memory-bound passes around it;
 * ``numpy`` and the whole ``propagate`` / NumPy ratio at 2D 512^2, on one thread (goal >= 10)
   and on N threads, each in its steady state, and on one thread right after a NumPy run
   (caches cold: :func:`numpy_ratio_case`);
@@ -227,6 +229,39 @@ def threads_case(name: str, quick: bool, n: int, repeats: int) -> list[dict]:
     first = timings[1][1]
     steps = first.stats["work"] if hasattr(first, "stats") else None
     return rows_of(case, timings, steps=steps, **extra)
+
+
+def deposit_case(name: str, quick: bool, n: int, repeats: int) -> list[dict]:
+    """The Bresenham deposit alone (``cast``: the orthant split with its spills on N threads,
+    the plain launch on one) into a zeroed blackboard, without the passes around it (zeroing,
+    ``1 - a``, shading), which stream memory; alternated, median of per-round ratios, records
+    compared bit for bit. It separates how the split scales from how the whole call does."""
+    case, extra, _factory = jobs(quick)[name]
+    n3, n2 = sizes(quick)[:2]
+    scene = medium_3d(n3, 1) if name.startswith("3d") else room_2d(n2, 1)
+    counts = (1,) if n == 1 else (1, n)
+    scenes = {t: DeviceScene(scene, "cpu", threads=t) for t in counts}
+    boards = {t: Blackboard(1, scene.shape, "cpu", threads=t) for t in counts}
+    for t in counts:
+        _ = scenes[t].transmission, scenes[t].all_rays
+        cast(scenes[t], boards[t], "bresenham", 1)  # warm-up: compile, group the rays
+    rounds = {t: [] for t in counts}
+    for _ in range(repeats):
+        for t in counts:
+            boards[t].zero()
+            start = time.perf_counter()
+            cast(scenes[t], boards[t], "bresenham", 1)
+            rounds[t].append(time.perf_counter() - start)
+    for t in counts:
+        np.testing.assert_array_equal(boards[t].records.numpy(), boards[1].records.numpy())
+    steps = int(scenes[1].ray_steps.numpy().sum())
+    rows = [dict(case=case, impl="warp-cpu-deposit", threads=t, seconds=min(r), steps=steps, steps_per_s=steps / min(r))
+            for t, r in rounds.items()]
+    if n > 1:
+        rows.append(dict(case=case, impl="ratio", of=f"deposit alone threads={n}/threads=1", metric="speedup",
+                         value=round_ratio(rounds[1], rounds[n]), best_of=min(rounds[1]) / min(rounds[n]),
+                         target="report (the whole call's 1.8x goal is the row above)"))
+    return rows
 
 
 # --------------------------------------------------------------------------- the machine's ceiling
@@ -452,6 +487,8 @@ def run(quick: bool = False, device: str = "cpu", threads: int | None = None) ->
             ratio["of_ceiling"] = ratio["value"] / ceiling["value"]
             case_rows.append(ceiling)
         rows += case_rows
+        if name.endswith("bresenham"):
+            rows += deposit_case(name, quick, n, 2 * repeats + 1)
     rows += numpy_ratio_case(n, 5)
     for n_grid in ((512,) if quick else (512, 2048)):
         rows += astra_case(n_grid, repeats, exact=n_grid == 512)  # a 2048^2 exact pass is 7 s
