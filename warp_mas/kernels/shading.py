@@ -139,16 +139,16 @@ def shade(
     ``(nz * ny, ceil(nx / span))``; ``row0`` lets CPU threads take slices of the rows). A whole
     row per thread keeps the CPU's per-thread cost small; one cell per thread suits a GPU.
 
-    One light written straight to ``shading`` (the common case of a hard shadow) reads its
-    constants once per row instead of once per cell: the same values as ``shade_cell``, in
-    0.4-0.6x the time on the CPU. An empty ``per_light`` there means "``shading`` is the
+    A scene of one light (``scale == 0``, ``shading`` written: the common case of a hard
+    shadow) reads the light's constants once per row instead of once per cell: the same values
+    as ``shade_cell``, in 0.4-0.6x the time on the CPU. An empty ``per_light`` there means "``shading`` is the
     per-light array too" (``warp_mas.propagate.launch_shade``): each value is stored once."""
     i, k = wp.tid()
     z = (row0 + i) / shape[1]
     y = (row0 + i) % shape[1]
     x0 = k * span
     x1 = wp.min((k + 1) * span, shape[2])
-    if light_positions.shape[0] == 1 and fixed.shape[0] == 0:
+    if light_positions.shape[0] == 1 and fixed.shape[0] == 0 and scale == wp.float64(0.0):
         code = light_falloff[0]
         position = light_positions[0]
         radiance = wp.vec3d(light_radiance[0])
@@ -157,10 +157,7 @@ def shade(
             value = light_value(records[0, c0 + x], code, position, radiance, z, y, x)
             if per_light.shape[0] > 0:
                 per_light[0, c0 + x] = wp.vec3(value)
-            if scale > wp.float64(0.0):
-                shading[c0 + x] = from_fixed(to_fixed(value, scale), factor)
-            else:
-                shading[c0 + x] = wp.vec3(value * factor)
+            shading[c0 + x] = wp.vec3(value * factor)
     else:
         for x in range(x0, x1):
             shade_cell(records, shape, z, y, x, light_positions, light_radiance, light_falloff,
