@@ -6,10 +6,9 @@ Two kinds of work split cleanly over the workers of a cluster:
   shading is a sum. :func:`propagate_on` puts the scene on the cluster once
   (:func:`share_scene`), sends the lights out in contiguous batches, and adds the batches'
   combined shadings in a tree of reduction tasks on the workers. The sums are the fixed-point
-  integers of
-  ``warp_mas.kernels.shading`` (one scale for all the scene's lights), so any grouping of the
-  lights and any order of the additions gives the shading of a local ``wm.propagate`` bit for
-  bit;
+  integers of ``warp_mas.kernels.shading`` (one scale for all the scene's lights), so any
+  grouping of the lights and any order of the additions gives the shading of a local
+  ``wm.propagate`` bit for bit;
 * **frames** -- an animation splits into contiguous ranges of frames. :func:`animate_on` gives
   each range to one task: an incremental :class:`~warp_mas.incremental.Propagator` that starts
   with a full propagation of the range's first frame.
