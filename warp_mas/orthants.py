@@ -34,6 +34,7 @@ import numpy as np
 import warp as wp
 
 from . import threads as th
+from .deposit import deposit_launch
 from .kernels import bresenham as kb
 from .rays import boundary_cells, volume_shape
 
@@ -237,11 +238,10 @@ def cast_in_groups(transmission: wp.array, shape3, light_cells: wp.array, light_
 
     def run(worker, k):
         _w, l, ids = work[k]
-        wp.launch(kb.bresenham_deposit, dim=(1, len(ids)),
-                  inputs=[transmission, shape_vec, light_cells[l:l + 1], ray_ends, ids_arrays[k], wp.int64(sign),
-                          wp.vec3i(*axes)],
-                  outputs=[records[l:l + 1], spill_arrays[worker][l:l + 1], ray_steps[l:l + 1]], device=device,
-                  record_tape=False)
+        kernel, dim, inputs, outputs, _sliced = deposit_launch(
+            transmission, shape_vec, light_cells[l:l + 1], ray_ends, ids_arrays[k], sign, axes, records[l:l + 1],
+            spill_arrays[worker][l:l + 1], ray_steps[l:l + 1])
+        wp.launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device=device, record_tape=False)
 
     th.run_pieces(len(work), run, workers)
     _reduce_planes(host, [_combine_spills(spills, shape3, axes, workers)], light_cells_np, shape3, axes)

@@ -16,6 +16,7 @@ import warp as wp
 
 from . import host_buffers
 from .blackboard import Blackboard
+from .deposit import deposit_launch
 from .device_scene import DeviceScene
 from .limits import check_record_limits, check_shading_range
 from .kernels import bresenham as kb
@@ -71,18 +72,11 @@ def cast_bresenham(dscene: DeviceScene, blackboard: Blackboard, ray_ids: wp.arra
                        dscene.ray_ends_np, ray_ids, sign, blackboard.records, dscene.ray_steps, threads,
                        grid=dscene.grid if ray_ids is getattr(dscene, "_all_rays", None) else None)
         return
-    parallel_launch(
-        kb.bresenham_deposit,
-        dim=(dscene.n_lights, ray_ids.shape[0]),
-        inputs=[transmission, dscene.shape_vec, dscene.light_cells, dscene.ray_ends, ray_ids, wp.int64(sign),
-                wp.vec3i(*NO_SPLIT)],
-        outputs=[blackboard.records, blackboard.records, dscene.ray_steps],
-        device=dscene.device,
-        threads=threads,
-        record_tape=record_tape,
-        split_axis=0,
-        sliced={"light_cells": 0, "records": 0, "spill": 0, "ray_steps": 0},
-    )
+    kernel, dim, inputs, outputs, sliced = deposit_launch(
+        transmission, dscene.shape_vec, dscene.light_cells, dscene.ray_ends, ray_ids, sign, NO_SPLIT,
+        blackboard.records, blackboard.records, dscene.ray_steps)
+    parallel_launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device=dscene.device, threads=threads,
+                    record_tape=record_tape, split_axis=0, sliced=sliced)
 
 
 def cast_exact(dscene: DeviceScene, blackboard: Blackboard, cell_ids: wp.array, samples: int):

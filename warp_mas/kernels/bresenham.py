@@ -140,35 +140,38 @@ def walk_axes(d: wp.vec3i, n: int):
 @wp.func
 def is_clear(f: wp.vec3) -> bool:
     """Whether a cell's factor ``f = 1 - a`` is exactly 1 in every channel (it leaves a ray as
-    it is), for any ``f``: the smallest and the largest channel are both 1."""
-    return wp.min(wp.min(f[0], f[1]), f[2]) == 1.0 and wp.max(wp.max(f[0], f[1]), f[2]) == 1.0
+    it is), for any ``f``. Three equalities: ``wp.min`` / ``wp.max`` keep NumPy's NaN rules,
+    which cost a dozen more instructions per step (the plain deposit 1.05-1.14x slower)."""
+    return f[0] == 1.0 and f[1] == 1.0 and f[2] == 1.0
 
 
 @wp.func
-def march_to_end(transmission: wp.array(dtype=wp.vec3), records: wp.array2d(dtype=vec4l), l: int, c: int,
-                 e: wp.vec3i, d: wp.vec3i, stride: wp.vec3i, n: int, k: int, t: wp.vec3, scale: float,
-                 sign: wp.int64) -> int:
-    """Go on with a ray from step ``k`` at cell ``c`` (``t``: its transmittance before that cell),
-    every cell's record into ``records``, to its end; the number of cells it wrote in all.
+def march(transmission: wp.array(dtype=wp.vec3), records: wp.array2d(dtype=vec4l), l: int, c: int, ea: int,
+          eb: int, d: wp.vec3i, stride: wp.vec3i, n: int, k: int, stop: int, t: wp.vec3, scale: float,
+          sign: wp.int64):
+    """Go on with a ray from step ``k`` at cell ``c`` (``ea``, ``eb``: the error terms of its
+    walk axes ``a``, ``b`` from ``walk_axes``; ``t``: its transmittance before that cell),
+    every cell's record into ``records``, up to step ``stop`` (``n + 1``: to its end) or until
+    the energy runs out. Returns ``(c, ea, eb, k, t)`` after the last cell written: the ray
+    has ended where ``k > n`` or ``t`` is all 0 (``ray_ended``), and ``k`` is then the number
+    of cells it wrote in all.
 
-    The same steps as ``bresenham_advance``, on the linear cell index alone and per walk axis
-    (``walk_axes``): the major axis moves without a test, and a minor axis moves by a
-    branch-free select (``e > 0``), because on a slanted ray that test is as good as random and
-    a mispredicted branch costs more than the select (1.15x in 3D to 1.3x in 2D faster than a
-    branch per axis). A clear cell (``is_clear``) leaves ``t``, and so the record, as they are:
-    the multiply, the conversion to fixed point and the end-of-energy test are skipped there
-    (same records; another 1.02-1.12x)."""
+    The same steps as ``bresenham_advance``, on the linear cell index alone and per walk axis:
+    the major axis moves without a test, and a minor axis moves by a branch-free select
+    (``e > 0``), because on a slanted ray that test is as good as random and a mispredicted
+    branch costs more than the select (1.15x in 3D to 1.3x in 2D faster than a branch per
+    axis). A clear cell (``is_clear``) leaves ``t``, and so the record, as they are: the
+    multiply, the conversion to fixed point and the end-of-energy test are skipped there (same
+    records; another 1.02-1.12x)."""
     m, a, b = walk_axes(d, n)
     sm = stride[m]
     sa = stride[a]
     sb = stride[b]
-    ea = e[a]
-    eb = e[b]
     da2 = 2 * d[a]
     db2 = 2 * d[b]
     n2 = 2 * n
     record = scaled_record(t, scale, sign)
-    end = n + 1  # cells to write, cut short where the energy runs out
+    end = stop  # cut short where the energy runs out
     while k < end:
         f = transmission[c]
         if not is_clear(f):
@@ -185,45 +188,30 @@ def march_to_end(transmission: wp.array(dtype=wp.vec3), records: wp.array2d(dtyp
             mb = wp.where(eb > 0, 1, 0)
             c += mb * sb
             eb += db2 - mb * n2
-    return end
+    return c, ea, eb, k, t
 
 
-@wp.kernel(enable_backward=False)
-def bresenham_deposit(
-    transmission: wp.array(dtype=wp.vec3),
-    shape: wp.vec3i,
-    light_cells: wp.array(dtype=wp.vec3i),
-    ray_ends: wp.array(dtype=wp.vec3i),
-    ray_ids: wp.array(dtype=wp.int32),
-    sign: wp.int64,
-    split_axes: wp.vec3i,
-    records: wp.array2d(dtype=vec4l),
-    spill: wp.array2d(dtype=vec4l),
-    ray_steps: wp.array2d(dtype=wp.int32),
-):
-    """Cast ray ``ray_ids[r]`` of light ``l`` for every launch index ``(l, r)``.
+@wp.func
+def ray_ended(k: int, n: int, t: wp.vec3) -> bool:
+    """Whether a ray that ``march`` returned at step ``k`` has ended: past its last cell, or out
+    of energy (every channel 0; ``t >= 0``)."""
+    return k > n or t[0] + t[1] + t[2] == 0.0
 
-    Every visited cell multiplies the ray's transmittance by its own ``1 - a`` and then writes
-    the modulated ray to the blackboard (``sign`` = +1 adds it, -1 takes it back out). The ray
-    ends at its boundary cell, or as soon as every channel is exactly zero.
-    ``ray_steps[l, ray_ids[r]]`` receives the number of cells the ray wrote (the work count,
-    without a pass over the blackboard).
 
-    With an axis flagged in ``split_axes`` (one group of rays on a CPU thread), a cell that lies
-    on the light cell's plane across a flagged axis (or, flagged 2, on a diagonal:
-    ``spill_index``) writes to ``spill`` instead of ``records``. Rays that end on different
-    sides of those planes then share no other cell, so CPU threads can cast them at once
-    (``warp_mas.orthants``). A ray that has left every flagged plane never comes back (it moves
-    one way along each axis), so with planes only (no 2 in ``split_axes``) the rest of the ray
-    is the plain deposit (``march_to_end``); diagonals it may meet again, and then every cell is
-    tested. With no axis flagged the whole ray is the plain deposit (``spill`` is not read).
-    """
-    l, r = wp.tid()
-    home = light_cells[l]
-    ray = ray_ids[r]
-    d, s, n, e = bresenham_start(home, ray_ends[ray])
-    stride = axis_strides(s, shape)
-    scale = float(sign) * FIXED_SCALE
+@wp.func
+def cast_start(transmission: wp.array(dtype=wp.vec3), shape: wp.vec3i, home: wp.vec3i, d: wp.vec3i, s: wp.vec3i,
+               n: int, e: wp.vec3i, stride: wp.vec3i, split_axes: wp.vec3i, records: wp.array2d(dtype=vec4l),
+               spill: wp.array2d(dtype=vec4l), l: int, scale: float, sign: wp.int64):
+    """The start of a ray from the light cell ``home``: with an axis flagged in ``split_axes``,
+    every cell tested against the light's planes (and diagonals) and written to ``spill`` where
+    it lies on one (``spill_index``), for as long as the ray may still meet one. Returns
+    ``(c, e, k, t, steps)``: the state for ``march`` to go on from (cell ``c`` at step ``k``,
+    error terms ``e``, transmittance ``t``), and ``steps`` the cells written if the ray ended
+    here, else -1. With no axis flagged nothing is written (``spill`` is not read): ``k = 0``.
+
+    A ray that has left every flagged plane never comes back (it moves one way along each
+    axis), so with planes only (no 2 in ``split_axes``) the rest of the ray is the plain march;
+    diagonals it may meet again, and then every cell is tested to the end."""
     planes_only = split_axes[0] < 2 and split_axes[1] < 2 and split_axes[2] < 2
     spilling = split_axes[0] != 0 or split_axes[1] != 0 or split_axes[2] != 0
     p = home
@@ -246,9 +234,124 @@ def bresenham_deposit(
         p, c, e = bresenham_advance(p, c, e, d, s, stride, n)
         if planes_only and slot < 0:
             break
+    return c, e, k, t, steps
+
+
+@wp.kernel(enable_backward=False)
+def bresenham_deposit(
+    transmission: wp.array(dtype=wp.vec3),
+    shape: wp.vec3i,
+    light_cells: wp.array(dtype=wp.vec3i),
+    ray_ends: wp.array(dtype=wp.vec3i),
+    ray_ids: wp.array(dtype=wp.int32),
+    sign: wp.int64,
+    split_axes: wp.vec3i,
+    records: wp.array2d(dtype=vec4l),
+    spill: wp.array2d(dtype=vec4l),
+    ray_steps: wp.array2d(dtype=wp.int32),
+):
+    """Cast ray ``ray_ids[r]`` of light ``l`` for every launch index ``(l, r)``: one ray per
+    thread, the GPU's deposit (the CPU's is ``bresenham_deposit_strips``, same records).
+
+    Every visited cell multiplies the ray's transmittance by its own ``1 - a`` and then writes
+    the modulated ray to the blackboard (``sign`` = +1 adds it, -1 takes it back out). The ray
+    ends at its boundary cell, or as soon as every channel is exactly zero.
+    ``ray_steps[l, ray_ids[r]]`` receives the number of cells the ray wrote (the work count,
+    without a pass over the blackboard).
+
+    With an axis flagged in ``split_axes`` (one group of rays on a CPU thread), a cell that lies
+    on the light cell's plane across a flagged axis (or, flagged 2, on a diagonal:
+    ``spill_index``) writes to ``spill`` instead of ``records`` (``cast_start``). Rays that end
+    on different sides of those planes then share no other cell, so CPU threads can cast them
+    at once (``warp_mas.orthants``). With no axis flagged the whole ray is the plain ``march``.
+    """
+    l, r = wp.tid()
+    home = light_cells[l]
+    ray = ray_ids[r]
+    d, s, n, e = bresenham_start(home, ray_ends[ray])
+    stride = axis_strides(s, shape)
+    scale = float(sign) * FIXED_SCALE
+    c, e, k, t, steps = cast_start(transmission, shape, home, d, s, n, e, stride, split_axes, records, spill, l,
+                                   scale, sign)
     if steps < 0:
-        steps = march_to_end(transmission, records, l, c, e, d, stride, n, k, t, scale, sign)
+        m, a, b = walk_axes(d, n)
+        c, ea, eb, k, t = march(transmission, records, l, c, e[a], e[b], d, stride, n, k, n + 1, t, scale, sign)
+        steps = k
     ray_steps[l, ray] = steps
+
+
+#: Rays per launch index of ``bresenham_deposit_strips``, and the steps each of them takes per
+#: turn (measured on the 2D 512^2 and 1024^2 rooms: 16-32 steps give 1.3-1.45x the one-ray
+#: deposit; 8 steps 1.2x, 64 steps 1.2-1.4x; in 3D 128^3, whose rays are short, it is even).
+STRIP_RAYS = 256
+STRIP_STEPS = wp.constant(32)
+
+
+@wp.kernel(enable_backward=False)
+def bresenham_deposit_strips(
+    transmission: wp.array(dtype=wp.vec3),
+    shape: wp.vec3i,
+    light_cells: wp.array(dtype=wp.vec3i),
+    ray_ends: wp.array(dtype=wp.vec3i),
+    ray_ids: wp.array(dtype=wp.int32),
+    sign: wp.int64,
+    split_axes: wp.vec3i,
+    group: int,
+    records: wp.array2d(dtype=vec4l),
+    spill: wp.array2d(dtype=vec4l),
+    ray_steps: wp.array2d(dtype=wp.int32),
+    walk: wp.array2d(dtype=wp.vec4i),
+    energy: wp.array2d(dtype=wp.vec3),
+):
+    """``bresenham_deposit`` of the rays ``ray_ids[g * group:(g + 1) * group]`` of light ``l``
+    for every launch index ``(l, g)``, strip-mined for a CPU: every ray of the group takes
+    ``STRIP_STEPS`` steps, one ray after the other, then every ray the next ``STRIP_STEPS``,
+    and so on. Neighbouring rays cross nearly the same cells at the same step, so a ray finds
+    the records and factors the one before it just used in the L1 cache; cast whole, one after
+    the other, a ray of a few hundred steps has pushed them out by then (its records and
+    factors are 1-2 cache lines a step). The sums are integers, so the order of the deposits
+    does not matter: the records are the same, bit for bit.
+
+    ``walk[l, r]`` (``c, ea, eb, k``) and ``energy[l, r]`` (``t``) hold ray ``ray_ids[r]``'s
+    state between its turns (``k = -1``: ended); they need no initial value. Sequential launch
+    indices only (a CPU launch): a GPU runs ``bresenham_deposit``."""
+    l, g = wp.tid()
+    home = light_cells[l]
+    scale = float(sign) * FIXED_SCALE
+    r0 = g * group
+    r1 = wp.min(r0 + group, ray_ids.shape[0])
+    for r in range(r0, r1):
+        ray = ray_ids[r]
+        d, s, n, e = bresenham_start(home, ray_ends[ray])
+        stride = axis_strides(s, shape)
+        c, e, k, t, steps = cast_start(transmission, shape, home, d, s, n, e, stride, split_axes, records, spill,
+                                       l, scale, sign)
+        m, a, b = walk_axes(d, n)
+        if steps >= 0:
+            ray_steps[l, ray] = steps
+            k = -1
+        walk[l, r] = wp.vec4i(c, e[a], e[b], k)
+        energy[l, r] = t
+    turn_end = int(0)
+    going = int(1)
+    while going != 0:
+        going = int(0)
+        turn_end += STRIP_STEPS
+        for r in range(r0, r1):
+            state = walk[l, r]
+            if state[3] >= 0:
+                ray = ray_ids[r]
+                d, s, n, e = bresenham_start(home, ray_ends[ray])
+                stride = axis_strides(s, shape)
+                c, ea, eb, k, t = march(transmission, records, l, state[0], state[1], state[2], d, stride, n,
+                                        state[3], wp.min(turn_end, n + 1), energy[l, r], scale, sign)
+                if ray_ended(k, n, t):
+                    ray_steps[l, ray] = k
+                    k = -1
+                else:
+                    going = int(1)
+                walk[l, r] = wp.vec4i(c, ea, eb, k)
+                energy[l, r] = t
 
 
 @wp.kernel(enable_backward=False)
