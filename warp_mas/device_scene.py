@@ -8,6 +8,7 @@ cells that absorb anything (for the exact march).
 from __future__ import annotations
 
 import copy
+import functools
 
 import numpy as np
 import warp as wp
@@ -83,6 +84,18 @@ def make_bricks(extinction: wp.array, shape3, device) -> wp.array:
     return bricks
 
 
+@functools.lru_cache(maxsize=8)
+def _cpu_rays(grid: tuple) -> tuple[wp.array, wp.array]:
+    """``(ray_ends, all_rays)`` of a grid on the CPU, shared by every scene of that shape: only
+    kernels read them (``boundary_cells`` is read-only), and building them was a tenth of the
+    fixed cost of a ``propagate``."""
+    ends = boundary_cells(grid)
+    ids = np.arange(len(ends), dtype=np.int32)
+    ids.flags.writeable = False
+    return (wp.array(ends, dtype=wp.vec3i, device="cpu", copy=False),
+            wp.array(ids, dtype=wp.int32, device="cpu", copy=False))
+
+
 class DeviceScene:
     """Device arrays of a scene: absorption-derived grids, light data and ray targets."""
 
@@ -104,12 +117,14 @@ class DeviceScene:
         radiance = np.array([np.multiply(l.color, l.intensity) for l in self.lights], dtype=np.float32)
         self.radiance_np = radiance
         falloff = np.array([FALLOFF_CODES[l.falloff] for l in self.lights], dtype=np.int32)
-        self.light_positions = wp.array(self.light_positions_np, dtype=wp.vec3, device=self.device)
+        # on the CPU these wrap the NumPy arrays made here (nothing else holds them): no copies
+        copy = not self.device.is_cpu
+        self.light_positions = wp.array(self.light_positions_np, dtype=wp.vec3, device=self.device, copy=copy)
         self.light_positions64 = wp.array(volume_positions(positions, self.ndim, np.float64), dtype=wp.vec3d,
-                                          device=self.device)
-        self.light_cells = wp.array(self.light_cells_np, dtype=wp.vec3i, device=self.device)
-        self.light_radiance = wp.array(radiance, dtype=wp.vec3, device=self.device)
-        self.light_falloff = wp.array(falloff, dtype=wp.int32, device=self.device)
+                                          device=self.device, copy=copy)
+        self.light_cells = wp.array(self.light_cells_np, dtype=wp.vec3i, device=self.device, copy=copy)
+        self.light_radiance = wp.array(radiance, dtype=wp.vec3, device=self.device, copy=copy)
+        self.light_falloff = wp.array(falloff, dtype=wp.int32, device=self.device, copy=copy)
         self._ray_ends = None
         self._ray_steps = None
         self._all_rays = None
@@ -195,7 +210,10 @@ class DeviceScene:
     def ray_ends(self) -> wp.array:
         """Target cell of every Bresenham ray: the boundary cells, ``(n_rays,)`` vec3i."""
         if self._ray_ends is None:
-            self._ray_ends = wp.array(self.ray_ends_np, dtype=wp.vec3i, device=self.device)
+            if self.device.is_cpu:
+                self._ray_ends = _cpu_rays(self.grid)[0]
+            else:
+                self._ray_ends = wp.array(self.ray_ends_np, dtype=wp.vec3i, device=self.device)
         return self._ray_ends
 
     @property
@@ -212,8 +230,12 @@ class DeviceScene:
 
     @property
     def all_rays(self) -> wp.array:
+        """The ids of every ray, ``0 .. n_rays - 1``."""
         if self._all_rays is None:
-            self._all_rays = wp.array(np.arange(self.n_rays, dtype=np.int32), dtype=wp.int32, device=self.device)
+            if self.device.is_cpu:
+                self._all_rays = _cpu_rays(self.grid)[1]
+            else:
+                self._all_rays = wp.array(np.arange(self.n_rays, dtype=np.int32), dtype=wp.int32, device=self.device)
         return self._all_rays
 
     @property

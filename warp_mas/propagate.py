@@ -7,6 +7,7 @@ shared with the incremental ``Propagator`` and the gradient code.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from numbers import Integral
@@ -125,9 +126,20 @@ def scene_constants(dscene: DeviceScene, combine: str) -> tuple[float, float]:
     return combine_constants(dscene.radiance_np, dscene.light_falloff.numpy(), combine, dscene.n_lights)
 
 
-#: A zero-length fixed-point array: "write the shading, do not accumulate" (``shade_cell``).
+def _nothing(dtype, device, columns: int | None = None) -> wp.array:
+    """A zero-length array (``(0, columns)`` with ``columns``), one per dtype, shape and device:
+    no kernel can write it, so every launch shares it."""
+    return _zero_length(dtype, wp.get_device(device).alias, columns)
+
+
+@functools.lru_cache(maxsize=64)
+def _zero_length(dtype, device: str, columns: int | None) -> wp.array:
+    return wp.empty(0 if columns is None else (0, columns), dtype=dtype, device=device)
+
+
 def _no_fixed(device) -> wp.array:
-    return wp.empty(0, dtype=ks.vec3l, device=device)
+    """A zero-length fixed-point array: "write the shading, do not accumulate" (``shade_cell``)."""
+    return _nothing(ks.vec3l, device)
 
 
 def launch_shade(dscene: DeviceScene, blackboard: Blackboard, radiance: wp.array, constants: tuple[float, float],
@@ -141,12 +153,12 @@ def launch_shade(dscene: DeviceScene, blackboard: Blackboard, radiance: wp.array
     span = ks.row_span(dscene.device, nx)
     scale, factor = constants
     if shading is None:
-        shading = wp.empty(0, dtype=wp.vec3, device=dscene.device)
+        shading = _nothing(wp.vec3, dscene.device)
     elif per_light.shape[0] == 1 and per_light.ptr == shading.ptr:
         # one light whose hard shading is the combined shading (``shade``): one store per cell
-        per_light = wp.empty((0, dscene.n_cells), dtype=wp.vec3, device=dscene.device)
+        per_light = _nothing(wp.vec3, dscene.device, dscene.n_cells)
     parallel_launch(
-        ks.shade,
+        ks.shade_kernel(blackboard.records.dtype),
         dim=(nz * ny, (nx + span - 1) // span),
         inputs=[blackboard.records, dscene.shape_vec, dscene.light_positions64,
                 radiance, dscene.light_falloff, wp.float64(scale), wp.float64(factor), span, 0],

@@ -326,7 +326,7 @@ def parallel_launch(kernel, dim, inputs, outputs=(), *, device, threads=None, sp
 
     def launch(lo: int, hi: int, replaced: dict | None = None):
         piece_args = list(args)
-        for i, axis in sliced_idx.items():
+        for i, axis in sliced_idx.items() if (lo, hi) != (0, extent) else ():  # the whole range: no views
             piece_args[i] = _slice_along(piece_args[i], axis, lo, hi)
         if offset_idx is not None:
             piece_args[offset_idx] = int(lo)

@@ -172,6 +172,11 @@ def finish_fixed(fixed: wp.array(dtype=vec3l), factor: wp.float64, shading: wp.a
 
 
 # Both record formats instantiated at import, so that no launch (from several CPU threads at
-# once, warp_mas.threads) creates an overload of a generic kernel.
-for _records in (vec4l, vec4d):
-    wp.overload(shade, {"records": wp.array2d(dtype=_records)})
+# once, warp_mas.threads) creates an overload of a generic kernel; launching the overload itself
+# also skips Warp's type inference on every launch (``shade_kernel``).
+SHADE_OVERLOADS = {records: wp.overload(shade, {"records": wp.array2d(dtype=records)}) for records in (vec4l, vec4d)}
+
+
+def shade_kernel(records_dtype):
+    """The ``shade`` overload for blackboard records of this dtype (``vec4l`` or ``vec4d``)."""
+    return SHADE_OVERLOADS[records_dtype]
