@@ -24,7 +24,8 @@ from warp_mas import incremental
 from warp_mas.incremental import Propagator
 from warp_mas.kernels import bresenham as kb
 from warp_mas.objects import Box, Disk, Sphere, rasterize
-from warp_mas.orthants import _reduce_planes, candidate_splits, choose_split, makespan, spill_size, tasks, tasks_of_all_rays
+from warp_mas.orthants import (_reduce_planes, candidate_splits, choose_split, makespan, spill_parts, spill_size, tasks,
+                               tasks_of_all_rays)
 
 from devices import DEVICE
 
@@ -459,3 +460,17 @@ def test_every_split_casts_the_bits_of_the_plain_deposit(seed, dims, split, thre
     np.testing.assert_array_equal(forced.blackboard.records.numpy(), plain.blackboard.records.numpy())
     assert forced.stats["work"] == plain.stats["work"]
     np.testing.assert_array_equal(forced.shading, plain.shading)
+
+
+def test_the_spill_parts_are_the_flagged_planes_and_diagonals_only():
+    """What the threads' spills are summed over: a 2D split (y and x flagged) two rows of cells,
+    not the z "plane" of a one-cell-thick grid, which is the whole grid (summing it doubled a
+    two-thread 2D cast); in 3D each flagged plane, then the diagonals of the flagged pairs."""
+    assert spill_parts((1, 30, 40), (0, 1, 1)) == [(1200, 1240), (1240, 1270)]
+    n0, n1, n2 = 5, 6, 7
+    planes = n1 * n2 + n0 * n2 + n0 * n1
+    assert spill_parts((n0, n1, n2), (1, 0, 1)) == [(0, n1 * n2), (n1 * n2 + n0 * n2, planes)]
+    every = spill_parts((n0, n1, n2), (2, 2, 2))
+    assert every[:3] == [(0, n1 * n2), (n1 * n2, n1 * n2 + n0 * n2), (n1 * n2 + n0 * n2, planes)]
+    assert every[-1][1] == spill_size((n0, n1, n2)) and len(every) == 6
+    assert spill_parts((n0, n1, n2), (2, 1, 2))[-1] == (planes + 2 * n0 * n2, planes + 2 * n0 * n2 + 2 * n0 * n1)

@@ -191,6 +191,10 @@ def _reduce_planes(records: np.ndarray, spills: list[np.ndarray], light_cells: n
                 base += size
 
 
+#: Spill entries below which ``_combine_spills`` adds on the calling thread alone.
+SERIAL_ENTRIES = 1 << 16
+
+
 def _combine_spills(spills: list[np.ndarray], shape3, axes, threads: int) -> np.ndarray:
     """Add every spill (``(n_lights, spill_size, 4)``) into the first, zeroing the others, in
     slices on ``threads`` threads, so that one pass scatters them into the blackboard instead of
@@ -199,9 +203,10 @@ def _combine_spills(spills: list[np.ndarray], shape3, axes, threads: int) -> np.
     first = spills[0]
     if len(spills) == 1:
         return first
-    n = [int(v) for v in shape3]
-    used = n[1] * n[2] + n[0] * n[2] + n[0] * n[1] if diagonal_pairs(axes) == 0 else first.shape[1]
-    pieces = th.bounds(used, max(1, threads))
+    parts = spill_parts(shape3, axes)
+    if sum(hi - lo for lo, hi in parts) * first.shape[0] < SERIAL_ENTRIES:
+        threads = 1  # handing a few rows to another thread costs more than adding them
+    pieces = [(lo + a, lo + b) for lo, hi in parts for a, b in th.bounds(hi - lo, max(1, threads))]
 
     def add(_worker, k):
         lo, hi = pieces[k]
@@ -211,6 +216,18 @@ def _combine_spills(spills: list[np.ndarray], shape3, axes, threads: int) -> np.
 
     th.run_pieces(len(pieces), add, max(1, threads))
     return first
+
+
+def spill_parts(shape3, axes) -> list[tuple[int, int]]:
+    """The ``[lo, hi)`` ranges of a spill row that a split along ``axes`` can write: the plane
+    of each flagged axis, and the diagonals of each pair flagged 2 (``spill_index``'s layout).
+    A 2D grid's split flags y and x: two rows of cells, not the z "plane", which is the whole
+    grid."""
+    n = [int(v) for v in shape3]
+    sizes = [n[1] * n[2], n[0] * n[2], n[0] * n[1]] + [2 * n[a] * n[c] for a, _b, c in DIAGONALS]
+    flagged = [axes[i] != 0 for i in range(3)] + [axes[a] > 1 and axes[b] > 1 for a, b, _c in DIAGONALS]
+    starts = np.concatenate([[0], np.cumsum(sizes)])
+    return [(int(starts[k]), int(starts[k + 1])) for k in range(len(sizes)) if flagged[k] and sizes[k]]
 
 
 def cast_in_groups(transmission: wp.array, shape3, light_cells: wp.array, light_cells_np: np.ndarray,
