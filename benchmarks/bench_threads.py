@@ -243,7 +243,7 @@ def deposit_case(name: str, quick: bool, n: int, repeats: int) -> list[dict]:
     scenes = {t: DeviceScene(scene, "cpu", threads=t) for t in counts}
     boards = {t: Blackboard(1, scene.shape, "cpu", threads=t) for t in counts}
     for t in counts:
-        _ = scenes[t].transmission, scenes[t].all_rays
+        _ = scenes[t].absorption, scenes[t].all_rays
         cast(scenes[t], boards[t], "bresenham", 1)  # warm-up: compile, group the rays
     rounds = {t: [] for t in counts}
     for _ in range(repeats):
@@ -426,7 +426,7 @@ def astra_case(n_grid: int, repeats: int, exact: bool = False) -> list[dict]:
                  seconds=seconds, cpu_seconds=cpu, visits_per_s=visits / seconds, visits_per_cpu_s=visits / cpu)]
     # ours: the Bresenham deposit alone (no shading), one thread, the same rays
     dscene = DeviceScene(scene, "cpu", threads=1)
-    _ = dscene.transmission, dscene.all_rays
+    _ = dscene.absorption, dscene.all_rays
 
     def deposit(_t):
         board = Blackboard(1, dscene.grid, dscene.device)

@@ -183,7 +183,7 @@ def bench_breakdown(quick: bool):
         board = Blackboard(1, dscene.grid, dscene.device)
         outputs = shade(dscene, board, "mean")
         stages = {
-            "upload (DeviceScene, 1 - a, ray targets)": lambda: (lambda d: (d.transmission, d.all_rays))(
+            "upload (DeviceScene, absorption, ray targets)": lambda: (lambda d: (d.absorption, d.all_rays))(
                 DeviceScene(scene, device)),
             "blackboard allocation": lambda: Blackboard(1, dscene.grid, dscene.device),
             "rays (zero + deposit kernel)": lambda: (board.zero(), cast(dscene, board, "bresenham", 1)),

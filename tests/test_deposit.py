@@ -45,13 +45,13 @@ def test_strips_write_the_records_of_one_ray_per_launch_index(shape, group, spli
     axes = candidate_splits(ds.shape3)[0] if split else NO_SPLIT
     ids = wp.array(np.arange(ds.n_rays, dtype=np.int32)[::-1].copy(), dtype=wp.int32, device="cpu")
     strips = buffers(ds, axes)
-    launch = deposit_launch(ds.transmission, ds.shape_vec, ds.light_cells, ds.ray_ends, ids, 1, axes, *strips,
+    launch = deposit_launch(ds.absorption, ds.shape_vec, ds.light_cells, ds.ray_ends, ids, 1, axes, *strips,
                             group=group)
     assert launch[0] is kb.bresenham_deposit_strips
     cast(ds, launch)
     one = buffers(ds, axes)
     cast(ds, (kb.bresenham_deposit, (ds.n_lights, ds.n_rays),
-              [ds.transmission, ds.shape_vec, ds.light_cells, ds.ray_ends, ids, wp.int64(1), wp.vec3i(*axes)],
+              [ds.absorption, ds.shape_vec, ds.light_cells, ds.ray_ends, ids, wp.int64(1), wp.vec3i(*axes)],
               list(one), None))
     for a, b in zip(strips, one):
         np.testing.assert_array_equal(a.numpy(), b.numpy())
@@ -70,6 +70,6 @@ def test_taking_rays_back_out_in_strips_leaves_zero_records():
     ds = DeviceScene(scene, "cpu", threads=1)
     records, _, steps = buffers(ds, NO_SPLIT)
     for sign in (1, -1):
-        cast(ds, deposit_launch(ds.transmission, ds.shape_vec, ds.light_cells, ds.ray_ends, ds.all_rays, sign,
+        cast(ds, deposit_launch(ds.absorption, ds.shape_vec, ds.light_cells, ds.ray_ends, ds.all_rays, sign,
                                 NO_SPLIT, records, records, steps))
         assert records.numpy().any() == (sign == 1)

@@ -122,7 +122,7 @@ def assert_groups_write_apart(scene, axes):
         records = wp.zeros((1, ds.n_cells), dtype=kb.vec4l, device=DEVICE)
         spill = wp.zeros((1, spill_size(ds.shape3)), dtype=kb.vec4l, device=DEVICE)
         wp.launch(kb.bresenham_deposit, dim=(1, len(ids)),
-                  inputs=[ds.transmission, ds.shape_vec, ds.light_cells[l:l + 1], ds.ray_ends,
+                  inputs=[ds.absorption, ds.shape_vec, ds.light_cells[l:l + 1], ds.ray_ends,
                           wp.array(ids, dtype=wp.int32, device=DEVICE), wp.int64(1), wp.vec3i(*axes)],
                   outputs=[records, spill, wp.zeros((1, ds.n_rays), dtype=wp.int32, device=DEVICE)], device=DEVICE)
         home = ds.light_cells_np[l]
@@ -136,7 +136,7 @@ def assert_groups_write_apart(scene, axes):
         # the same rays cast without any split
         plain = wp.zeros((1, ds.n_cells), dtype=kb.vec4l, device=DEVICE)
         wp.launch(kb.bresenham_deposit, dim=(1, len(ids)),
-                  inputs=[ds.transmission, ds.shape_vec, ds.light_cells[l:l + 1], ds.ray_ends,
+                  inputs=[ds.absorption, ds.shape_vec, ds.light_cells[l:l + 1], ds.ray_ends,
                           wp.array(ids, dtype=wp.int32, device=DEVICE), wp.int64(1), wp.vec3i(0, 0, 0)],
                   outputs=[plain, plain, wp.zeros((1, ds.n_rays), dtype=wp.int32, device=DEVICE)], device=DEVICE)
         merged = records.numpy().copy()

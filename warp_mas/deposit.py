@@ -18,17 +18,18 @@ from . import host_buffers
 from .kernels import bresenham as kb
 
 
-def deposit_launch(transmission: wp.array, shape_vec, light_cells: wp.array, ray_ends: wp.array, ray_ids: wp.array,
+def deposit_launch(absorption: wp.array, shape_vec, light_cells: wp.array, ray_ends: wp.array, ray_ids: wp.array,
                    sign: int, axes, records: wp.array, spill: wp.array, ray_steps: wp.array, *,
                    group: int = kb.STRIP_RAYS):
     """``(kernel, dim, inputs, outputs, sliced)`` of the deposit of the rays ``ray_ids`` of
-    every light in ``light_cells`` on their device (``records``'): for ``wp.launch`` or, with
+    every light in ``light_cells`` through ``absorption`` (``(n_cells,)`` vec3) on their device
+    (``records``'): for ``wp.launch`` or, with
     ``sliced`` (the arguments indexed by light), ``warp_mas.threads.parallel_launch`` split
     along the lights (axis 0). ``axes``: the split axes (``warp_mas.orthants``; ``NO_SPLIT``
     for none, ``spill`` then unused); ``group``: rays per launch index on a CPU."""
     device = records.device
     n_lights, n_ids = light_cells.shape[0], ray_ids.shape[0]
-    inputs = [transmission, shape_vec, light_cells, ray_ends, ray_ids, wp.int64(sign), wp.vec3i(*axes)]
+    inputs = [absorption, shape_vec, light_cells, ray_ends, ray_ids, wp.int64(sign), wp.vec3i(*axes)]
     sliced = {"light_cells": 0, "records": 0, "spill": 0, "ray_steps": 0}
     if not device.is_cpu:
         return kb.bresenham_deposit, (n_lights, n_ids), inputs, [records, spill, ray_steps], sliced

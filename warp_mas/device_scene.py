@@ -22,12 +22,6 @@ from .scene import Scene
 from .threads import bounds, by_rows, resolve_threads, run_pieces
 
 
-def transmission_of(absorption: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-    """``1 - a`` per cell in float32, the factor of one Bresenham step (one pass, into ``out``
-    or a new array)."""
-    return np.subtract(np.float32(1.0), absorption, dtype=np.float32, out=out)
-
-
 #: Extinction standing for ``a = 1``: ``exp(-1e30 * l)`` is 0 for any length above 1e-28, and a
 #: zero-length crossing adds 0 instead of ``inf * 0 = NaN``.
 OPAQUE_EXTINCTION = 1.0e30
@@ -134,7 +128,7 @@ class DeviceScene:
     def light_subset(self, lo: int, hi: int) -> "DeviceScene":
         """The same grids with only lights ``lo:hi`` (views of the light arrays, no copies).
 
-        Build the grids a method needs (``transmission`` or ``extinction``) before taking
+        Build the grids a method needs (``absorption`` or ``extinction``) before taking
         subsets, so that they are shared rather than built once per subset.
         """
         sub = copy.copy(self)
@@ -150,7 +144,7 @@ class DeviceScene:
         """Take a new absorption grid. The device grids derived from it are built on first use,
         as new arrays: a tape that recorded the old ones keeps them intact."""
         self.absorption_np = np.ascontiguousarray(absorption, dtype=np.float32)
-        self._transmission = None
+        self._absorption = None
         self._extinction = None
         self._box = None
         self._bricks = None
@@ -167,11 +161,13 @@ class DeviceScene:
         return upload_vec3(out, self.device)
 
     @property
-    def transmission(self) -> wp.array:
-        """``1 - a`` per cell, ``(n_cells,)`` vec3: what one Bresenham step multiplies by."""
-        if self._transmission is None:
-            self._transmission = self._field(transmission_of)
-        return self._transmission
+    def absorption(self) -> wp.array:
+        """The absorption per cell, ``(n_cells,)`` vec3: what the Bresenham deposit reads (it
+        forms each step's ``1 - a`` itself). On the CPU it wraps ``absorption_np``, no copy."""
+        if self._absorption is None:
+            flat = self.absorption_np.reshape(self.n_cells, 3)
+            self._absorption = wp.array(flat, dtype=wp.vec3, device=self.device, copy=not self.device.is_cpu)
+        return self._absorption
 
     @property
     def extinction(self) -> wp.array:

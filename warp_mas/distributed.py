@@ -145,7 +145,7 @@ def _device_scene(scene, device, method: str):
         _CACHE["entry"] = entry
     dscene = entry[2]
     if method == "bresenham":
-        _ = dscene.transmission, dscene.all_rays
+        _ = dscene.absorption, dscene.all_rays
     else:
         _ = dscene.extinction, dscene.bricks, dscene.all_cells
     return dscene

@@ -147,7 +147,7 @@ class DifferentiablePropagation:
         bricks = make_bricks(extinction, ds.shape3, dev) if self.method == "exact" else None
         blackboard = Blackboard(nl, self.grid, dev, floating=self.method == "exact")
         if self.method == "bresenham":
-            cast_bresenham(ds, blackboard, ds.all_rays, transmission=transmission, record_tape=False)
+            cast_bresenham(ds, blackboard, ds.all_rays, absorption=absorption, record_tape=False)
         else:
             parallel_launch(ke.exact_gather, dim=(nl, n),
                             inputs=[extinction, ds.shape_vec, ds.light_positions, wp.vec3i(*box_lo), wp.vec3i(*box_hi),

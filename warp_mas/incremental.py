@@ -23,7 +23,7 @@ How a frame is updated
    deposits (fixed-point integers: the removal is exact, there is no drift). Cells before the
    first changed one get no write at all: the paper's "continue the propagation from any
    position". ``fused=False`` instead calls ``cast_bresenham(..., sign=-1)`` with the old and
-   ``sign=+1`` with the new transmission, with the same result bit for bit.
+   ``sign=+1`` with the new absorption, with the same result bit for bit.
 4. **Exact.** A cell is recomputed (``cast_exact`` overwrites it) when the segment from the light
    to its centre meets a dilated box, which covers the segments to all its sub-cell samples
    (kernel ``select_cells``, run only over the box's "shadow": the window of cells behind the
@@ -33,7 +33,8 @@ How a frame is updated
    (kernel ``shade_window``: the arithmetic of the full shading pass), into the propagator's own
    output buffers; each :class:`~warp_mas.result.Result` gets copies it owns.
 
-The old and the new field (transmission or extinction) are separate device arrays (double
+The old and the new field (the absorption for Bresenham, its extinction for exact mode) are
+separate device arrays (double
 buffering): the new one is a copy of the old with the changed cells rewritten, and no array is
 written once a pass has read it, so a ``wp.Tape`` that recorded one still sees its values. Arrays
 passed to :meth:`Propagator.update` are copied, never written.
@@ -42,7 +43,7 @@ When an update would cost about as much as a full propagation (Bresenham: more t
 :data:`MAX_RAY_FRACTION` of all light-ray pairs selected; exact: every cell) the frame is
 computed in full instead (``stats["reason"] == "large"``).
 
-``stats["work"]`` counts, for Bresenham, the steps of the recast rays under the old transmission
+``stats["work"]`` counts, for Bresenham, the steps of the recast rays under the old absorption
 (the removal) plus those under the new one (the re-adding), i.e. what the two ``cast_bresenham``
 passes do, whichever way they run; ``stats["steps"]`` is the cells the fused walk visited. For
 exact mode it is ``exact_work`` of the recomputed cells. A full run's work is that of
@@ -88,7 +89,7 @@ import numpy as np
 import warp as wp
 
 from .blackboard import Blackboard
-from .device_scene import DeviceScene, extinction_of, transmission_of
+from .device_scene import DeviceScene, extinction_of
 from .kernels import affected as ka
 from .kernel_cache import load_kernels, modules_for
 from .kernels.exact import BRICK_SIZE, brick_count
@@ -320,7 +321,7 @@ class Propagator:
     fused : bool, optional
         Bresenham: replace each affected ray's contribution in one walk (kernel
         ``bresenham_update``, the default) rather than with two ``cast_bresenham`` passes
-        (``sign=-1`` with the old, ``+1`` with the new transmission). The results are identical.
+        (``sign=-1`` with the old, ``+1`` with the new absorption). The results are identical.
     threads : int, optional
         CPU threads the kernels are split over (``warp_mas.threads``); default
         ``WARP_MAS_THREADS``, else every CPU this process may use. Every frame is bit-identical
@@ -356,7 +357,7 @@ class Propagator:
         self._grid = ds.grid
         self._shape3 = ds.shape3
         self._absorption = np.array(scene.absorption, dtype=np.float32, order="C", copy=True)
-        # The device field the method reads (transmission or extinction) and, for exact mode,
+        # The device field the method reads (absorption or extinction) and, for exact mode,
         # the absorbing box: kept here, not in the DeviceScene (whose lazy fields stay unbuilt),
         # and replaced by new arrays at every change.
         self._field = None
@@ -694,7 +695,7 @@ class Propagator:
                                    shape3=ds.shape3, n_cells=ds.n_cells, light_cells_np=ds.light_cells_np[l:l + 1],
                                    n_lights=1, jitter=ds.jitter, threads=ds.threads,
                                    ray_steps=ds.ray_steps[l:l + 1] if self.method == "bresenham" else None)
-        view.transmission = field_array
+        view.absorption = field_array
         view.extinction = field_array
         view.box_lo, view.box_hi = wp.vec3i(*self._box[0]), wp.vec3i(*self._box[1])
         view.bricks = self._bricks
@@ -707,8 +708,10 @@ class Propagator:
         return SimpleNamespace(records=bb.records[l:l + 1])
 
     def _field_of(self, absorption_rows: np.ndarray) -> np.ndarray:
+        """The field the method's kernels read, of these absorption rows (a host array the caller
+        uploads as a new device array)."""
         if self.method == "bresenham":
-            return transmission_of(absorption_rows)
+            return np.ascontiguousarray(absorption_rows, dtype=np.float32)
         return extinction_of(absorption_rows)
 
     def _ray_work(self, l: int, rays: wp.array) -> int:

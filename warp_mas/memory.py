@@ -30,8 +30,9 @@ ENV_LIMIT = "WARP_MAS_MEMORY_LIMIT"
 #: Measured peaks (128**3 grid, CPU, ``ru_maxrss``): 67 B per cell with one light, 235 with 4.
 BYTES_PER_CELL_LIGHT = 4 * 8 + 3 * 4 + 8
 
-#: Per cell whatever the lights: the device grids derived from the absorption (transmission or
-#: extinction, float32 RGB), the combined shading, and room for the ray targets and brick marks.
+#: Per cell whatever the lights: the device grid the rays read (the absorption itself for
+#: Bresenham, its extinction for exact mode; float32 RGB), the combined shading, and room for
+#: the ray targets and brick marks.
 BYTES_PER_CELL = 3 * 4 + 3 * 4 + 12
 
 _SUFFIXES = {"": 1, "K": 2**10, "M": 2**20, "G": 2**30, "T": 2**40}

@@ -230,7 +230,7 @@ def spill_parts(shape3, axes) -> list[tuple[int, int]]:
     return [(int(starts[k]), int(starts[k + 1])) for k in range(len(sizes)) if flagged[k] and sizes[k]]
 
 
-def cast_in_groups(transmission: wp.array, shape3, light_cells: wp.array, light_cells_np: np.ndarray,
+def cast_in_groups(absorption: wp.array, shape3, light_cells: wp.array, light_cells_np: np.ndarray,
                    ray_ends: wp.array, ray_ends_np: np.ndarray, ray_ids: wp.array, sign: int,
                    records: wp.array, ray_steps: wp.array, threads: int, grid=None):
     """Cast the rays ``ray_ids`` of every light (as ``bresenham_deposit`` over ``(n_lights,
@@ -256,7 +256,7 @@ def cast_in_groups(transmission: wp.array, shape3, light_cells: wp.array, light_
     def run(worker, k):
         _w, l, ids = work[k]
         kernel, dim, inputs, outputs, _sliced = deposit_launch(
-            transmission, shape_vec, light_cells[l:l + 1], ray_ends, ids_arrays[k], sign, axes, records[l:l + 1],
+            absorption, shape_vec, light_cells[l:l + 1], ray_ends, ids_arrays[k], sign, axes, records[l:l + 1],
             spill_arrays[worker][l:l + 1], ray_steps[l:l + 1])
         wp.launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device=device, record_tape=False)
 

@@ -57,24 +57,24 @@ def resolve_settings(scene: Scene, method=None, combine=None, samples=None) -> t
 
 
 def cast_bresenham(dscene: DeviceScene, blackboard: Blackboard, ray_ids: wp.array, sign: int = 1, *,
-                   transmission: wp.array | None = None, record_tape: bool = True):
+                   absorption: wp.array | None = None, record_tape: bool = True):
     """Cast the rays ``ray_ids`` of every light and add (``sign=1``) or remove (-1) their data
-    (through ``transmission``, default the scene's).
+    (through ``absorption``, ``(n_cells,)`` vec3, default the scene's).
 
     On CPU threads: by light when there are enough lights (each thread writes its own lights'
     records), else by the orthant of the rays' ends around each light
     (``warp_mas.orthants``); either way no two threads write the same record."""
     if ray_ids.shape[0] == 0:
         return
-    transmission = dscene.transmission if transmission is None else transmission
+    absorption = dscene.absorption if absorption is None else absorption
     threads = dscene.threads if dscene.device.is_cpu else 1
     if threads > 1 and not enough_lights(dscene.n_lights, threads):
-        cast_in_groups(transmission, dscene.shape3, dscene.light_cells, dscene.light_cells_np, dscene.ray_ends,
+        cast_in_groups(absorption, dscene.shape3, dscene.light_cells, dscene.light_cells_np, dscene.ray_ends,
                        dscene.ray_ends_np, ray_ids, sign, blackboard.records, dscene.ray_steps, threads,
                        grid=dscene.grid if ray_ids is getattr(dscene, "_all_rays", None) else None)
         return
     kernel, dim, inputs, outputs, sliced = deposit_launch(
-        transmission, dscene.shape_vec, dscene.light_cells, dscene.ray_ends, ray_ids, sign, NO_SPLIT,
+        absorption, dscene.shape_vec, dscene.light_cells, dscene.ray_ends, ray_ids, sign, NO_SPLIT,
         blackboard.records, blackboard.records, dscene.ray_steps)
     parallel_launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device=dscene.device, threads=threads,
                     record_tape=record_tape, split_axis=0, sliced=sliced)
@@ -306,7 +306,7 @@ def propagate_combined(dscene: DeviceScene, method: str, combine: str, samples: 
     n_total = dscene.n_lights if n_total is None else n_total
     per_cell = 4 * 8 + 3 * 4  # blackboard record and per-light value
     batch = int(max(1, min(dscene.n_lights, batch_bytes // max(1, dscene.n_cells * per_cell))))
-    _ = dscene.transmission if method == "bresenham" else (dscene.extinction, dscene.bricks)  # shared by batches
+    _ = dscene.absorption if method == "bresenham" else (dscene.extinction, dscene.bricks)  # shared by batches
     fixed = wp.zeros(dscene.n_cells, dtype=ks.vec3l, device=dscene.device)
     per_light = wp.empty((batch, dscene.n_cells), dtype=wp.vec3, device=dscene.device)
     blackboard = new_blackboard(dscene, method, batch)

@@ -30,7 +30,7 @@ from typing import Any
 
 import warp as wp
 
-from .bresenham import axis_strides, bresenham_advance, bresenham_start, cell_index
+from .bresenham import axis_strides, bresenham_advance, bresenham_start, cell_index, factor
 from .records import to_record, vec4l, vec4d
 from .exact import clip_to_box
 from .shading import shade_cell, vec3l
@@ -175,8 +175,8 @@ def select_cells(
 
 @wp.kernel(enable_backward=False)
 def bresenham_update(
-    old_transmission: wp.array(dtype=wp.vec3),
-    new_transmission: wp.array(dtype=wp.vec3),
+    old_absorption: wp.array(dtype=wp.vec3),
+    new_absorption: wp.array(dtype=wp.vec3),
     shape: wp.vec3i,
     light: int,
     light_cells: wp.array(dtype=wp.vec3i),
@@ -186,7 +186,7 @@ def bresenham_update(
     steps: wp.array(dtype=wp.int64),
 ):
     """Replace the contribution of ray ``ray_ids[r]`` of light ``light``: what it deposited under
-    the old transmission is taken out and what it deposits under the new one is put in, in one
+    the old absorption is taken out and what it deposits under the new one is put in, in one
     walk (the paper's "continue the propagation from any position").
 
     The walk is ``warp_mas.kernels.bresenham.bresenham_deposit``'s (the same ``bresenham_start``
@@ -194,7 +194,7 @@ def bresenham_update(
     transmittances; each step writes only the difference of the two deposits (fixed-point
     integers), so the cells before the first changed one, where both are equal, get no atomic
     at all. The blackboard ends exactly as after ``sign=-1`` with the old and ``sign=+1`` with the
-    new transmission. ``steps`` accumulates ``[old ray's steps, new ray's steps, cells walked]``.
+    new absorption. ``steps`` accumulates ``[old ray's steps, new ray's steps, cells walked]``.
     """
     r = wp.tid()
     p = light_cells[light]
@@ -213,13 +213,13 @@ def bresenham_update(
         walked += wp.int64(1)
         delta = zero
         if alive_old == 1:
-            t_old = wp.cw_mul(t_old, old_transmission[c])
+            t_old = wp.cw_mul(t_old, factor(old_absorption[c]))
             delta = delta - to_record(t_old)
             n_old += wp.int64(1)
             if t_old[0] == 0.0 and t_old[1] == 0.0 and t_old[2] == 0.0:
                 alive_old = 0
         if alive_new == 1:
-            t_new = wp.cw_mul(t_new, new_transmission[c])
+            t_new = wp.cw_mul(t_new, factor(new_absorption[c]))
             delta = delta + to_record(t_new)
             n_new += wp.int64(1)
             if t_new[0] == 0.0 and t_new[1] == 0.0 and t_new[2] == 0.0:

@@ -138,6 +138,15 @@ def walk_axes(d: wp.vec3i, n: int):
 
 
 @wp.func
+def factor(a: wp.vec3) -> wp.vec3:
+    """What one Bresenham step multiplies a ray by in a cell of absorption ``a``: ``1 - a``, in
+    float32 (as NumPy's ``np.float32(1) - a``). Formed here, step by step, rather than read from
+    a grid of its own: building that grid was a pass over every cell (5-7% of a ``propagate``
+    on one CPU thread) and 12 more bytes per cell."""
+    return wp.vec3(1.0, 1.0, 1.0) - a
+
+
+@wp.func
 def is_clear(f: wp.vec3) -> bool:
     """Whether a cell's factor ``f = 1 - a`` is exactly 1 in every channel (it leaves a ray as
     it is), for any ``f``. Three equalities: ``wp.min`` / ``wp.max`` keep NumPy's NaN rules,
@@ -146,7 +155,7 @@ def is_clear(f: wp.vec3) -> bool:
 
 
 @wp.func
-def march(transmission: wp.array(dtype=wp.vec3), records: wp.array2d(dtype=vec4l), l: int, c: int, ea: int,
+def march(absorption: wp.array(dtype=wp.vec3), records: wp.array2d(dtype=vec4l), l: int, c: int, ea: int,
           eb: int, d: wp.vec3i, stride: wp.vec3i, n: int, k: int, stop: int, t: wp.vec3, scale: float,
           sign: wp.int64):
     """Go on with a ray from step ``k`` at cell ``c`` (``ea``, ``eb``: the error terms of its
@@ -173,7 +182,7 @@ def march(transmission: wp.array(dtype=wp.vec3), records: wp.array2d(dtype=vec4l
     record = scaled_record(t, scale, sign)
     end = stop  # cut short where the energy runs out
     while k < end:
-        f = transmission[c]
+        f = factor(absorption[c])
         if not is_clear(f):
             t = wp.cw_mul(t, f)
             record = scaled_record(t, scale, sign)
@@ -199,7 +208,7 @@ def ray_ended(k: int, n: int, t: wp.vec3) -> bool:
 
 
 @wp.func
-def cast_start(transmission: wp.array(dtype=wp.vec3), shape: wp.vec3i, home: wp.vec3i, d: wp.vec3i, s: wp.vec3i,
+def cast_start(absorption: wp.array(dtype=wp.vec3), shape: wp.vec3i, home: wp.vec3i, d: wp.vec3i, s: wp.vec3i,
                n: int, e: wp.vec3i, stride: wp.vec3i, split_axes: wp.vec3i, records: wp.array2d(dtype=vec4l),
                spill: wp.array2d(dtype=vec4l), l: int, scale: float, sign: wp.int64):
     """The start of a ray from the light cell ``home``: with an axis flagged in ``split_axes``,
@@ -220,7 +229,7 @@ def cast_start(transmission: wp.array(dtype=wp.vec3), shape: wp.vec3i, home: wp.
     k = int(0)
     steps = int(-1)
     while spilling:  # while a cell may spill
-        t = wp.cw_mul(t, transmission[c])
+        t = wp.cw_mul(t, factor(absorption[c]))
         record = scaled_record(t, scale, sign)
         slot = spill_index(p, home, split_axes, shape)
         if slot >= 0:
@@ -239,7 +248,7 @@ def cast_start(transmission: wp.array(dtype=wp.vec3), shape: wp.vec3i, home: wp.
 
 @wp.kernel(enable_backward=False)
 def bresenham_deposit(
-    transmission: wp.array(dtype=wp.vec3),
+    absorption: wp.array(dtype=wp.vec3),
     shape: wp.vec3i,
     light_cells: wp.array(dtype=wp.vec3i),
     ray_ends: wp.array(dtype=wp.vec3i),
@@ -271,11 +280,11 @@ def bresenham_deposit(
     d, s, n, e = bresenham_start(home, ray_ends[ray])
     stride = axis_strides(s, shape)
     scale = float(sign) * FIXED_SCALE
-    c, e, k, t, steps = cast_start(transmission, shape, home, d, s, n, e, stride, split_axes, records, spill, l,
+    c, e, k, t, steps = cast_start(absorption, shape, home, d, s, n, e, stride, split_axes, records, spill, l,
                                    scale, sign)
     if steps < 0:
         m, a, b = walk_axes(d, n)
-        c, ea, eb, k, t = march(transmission, records, l, c, e[a], e[b], d, stride, n, k, n + 1, t, scale, sign)
+        c, ea, eb, k, t = march(absorption, records, l, c, e[a], e[b], d, stride, n, k, n + 1, t, scale, sign)
         steps = k
     ray_steps[l, ray] = steps
 
@@ -289,7 +298,7 @@ STRIP_STEPS = wp.constant(32)
 
 @wp.kernel(enable_backward=False)
 def bresenham_deposit_strips(
-    transmission: wp.array(dtype=wp.vec3),
+    absorption: wp.array(dtype=wp.vec3),
     shape: wp.vec3i,
     light_cells: wp.array(dtype=wp.vec3i),
     ray_ends: wp.array(dtype=wp.vec3i),
@@ -324,7 +333,7 @@ def bresenham_deposit_strips(
         ray = ray_ids[r]
         d, s, n, e = bresenham_start(home, ray_ends[ray])
         stride = axis_strides(s, shape)
-        c, e, k, t, steps = cast_start(transmission, shape, home, d, s, n, e, stride, split_axes, records, spill,
+        c, e, k, t, steps = cast_start(absorption, shape, home, d, s, n, e, stride, split_axes, records, spill,
                                        l, scale, sign)
         m, a, b = walk_axes(d, n)
         if steps >= 0:
@@ -343,7 +352,7 @@ def bresenham_deposit_strips(
                 ray = ray_ids[r]
                 d, s, n, e = bresenham_start(home, ray_ends[ray])
                 stride = axis_strides(s, shape)
-                c, ea, eb, k, t = march(transmission, records, l, state[0], state[1], state[2], d, stride, n,
+                c, ea, eb, k, t = march(absorption, records, l, state[0], state[1], state[2], d, stride, n,
                                         state[3], wp.min(turn_end, n + 1), energy[l, r], scale, sign)
                 if ray_ended(k, n, t):
                     ray_steps[l, ray] = k
