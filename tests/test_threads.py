@@ -29,6 +29,17 @@ from warp_mas.orthants import (_reduce_planes, candidate_splits, choose_split, m
 
 from devices import DEVICE
 
+
+#: The grains the library runs with (the fixture below replaces them in every test here).
+REAL_GRAIN = dict(th.GRAIN)
+
+
+@pytest.fixture(autouse=True)
+def split_everything(monkeypatch):
+    """The scenes here are small: split every launch as if it were large (``GRAIN``), so that
+    these tests check the splits themselves."""
+    monkeypatch.setattr(th, "GRAIN", {kind: 1 for kind in th.GRAIN})
+
 THREADS = (1, 2, 3)
 MATERIALS = [(1.0, 1.0, 1.0), (0.4, 0.4, 0.4), (0.9, 0.3, 0.05), (0.05, 0.6, 0.6)]
 
@@ -474,3 +485,19 @@ def test_the_spill_parts_are_the_flagged_planes_and_diagonals_only():
     assert every[:3] == [(0, n1 * n2), (n1 * n2, n1 * n2 + n0 * n2), (n1 * n2 + n0 * n2, planes)]
     assert every[-1][1] == spill_size((n0, n1, n2)) and len(every) == 6
     assert spill_parts((n0, n1, n2), (2, 1, 2))[-1] == (planes + 2 * n0 * n2, planes + 2 * n0 * n2 + 2 * n0 * n1)
+
+
+def test_small_launches_stay_on_fewer_threads():
+    """``threads_for``: a thread more per grain of work, never fewer than one, never more than
+    asked. With the grains measured on the 2D room (one light): at 256^2 the cast (1020 rays of
+    at most 256 steps), the shading and the blackboard's zeroing stay on one thread, where a
+    split made the whole call 1.6x slower; at 512^2 each gets two. Exact segments (and the
+    view's pixels): one thread at 64^2, two at 128^2."""
+    th.GRAIN = dict(REAL_GRAIN)  # the fixture restores its own afterwards
+    for kind, (small, large) in {"ray_steps": (1020 * 256, 2044 * 512), "cells": (256 * 256, 512 * 512),
+                                 "bytes": (256 * 256 * 32, 512 * 512 * 32), "segments": (64 * 64, 128 * 128)}.items():
+        assert th.threads_for(small, kind, 8) == 1
+        assert th.threads_for(large, kind, 2) == 2
+        assert th.threads_for(large, kind, 1) == 1
+        assert th.threads_for(0, kind, 8) == 1
+        assert th.threads_for(100 * large, kind, 8) == 8

@@ -29,7 +29,7 @@ from .kernels import adjoints as ka
 from .kernels import exact as ke
 from .propagate import cast_bresenham, combine_constants, launch_shade, resolve_settings
 from .scene import Scene
-from .threads import check_threads, float_pieces, parallel_launch
+from .threads import check_threads, float_pieces, parallel_launch, threads_for
 
 #: Cells per thread of the reductions (shading adjoint, absorbing box).
 CHUNK = 1024
@@ -141,7 +141,7 @@ class DifferentiablePropagation:
         transmission = wp.empty(n, dtype=wp.vec3, device=dev)
         extinction = wp.empty(n, dtype=wp.vec3, device=dev)
         parallel_launch(ka.materials, dim=(n,), inputs=[absorption], outputs=[transmission, extinction], device=dev,
-                        record_tape=False, threads=ds.threads,
+                        record_tape=False, threads=threads_for(n, "cells", ds.threads),
                         sliced={"absorption": 0, "transmission": 0, "extinction": 0})
         box_lo, box_hi = self._absorbing_box(absorption)
         bricks = make_bricks(extinction, ds.shape3, dev) if self.method == "exact" else None
@@ -152,8 +152,8 @@ class DifferentiablePropagation:
             parallel_launch(ke.exact_gather, dim=(nl, n),
                             inputs=[extinction, ds.shape_vec, ds.light_positions, wp.vec3i(*box_lo), wp.vec3i(*box_hi),
                                     bricks, ds.all_cells, self.samples, ds.jitter],
-                            outputs=[blackboard.records], device=dev, record_tape=False, threads=ds.threads,
-                            split_axis=1, sliced={"cell_ids": 0})
+                            outputs=[blackboard.records], device=dev, record_tape=False,
+                            threads=threads_for(nl * n, "segments", ds.threads), split_axis=1, sliced={"cell_ids": 0})
         per_light = wp.empty((nl, n), dtype=wp.vec3, device=dev, requires_grad=requires_grad)
         shading = wp.empty(n, dtype=wp.vec3, device=dev, requires_grad=requires_grad)
         constants = combine_constants(radiance.numpy(), ds.light_falloff.numpy(), self.combine, nl)
@@ -219,7 +219,8 @@ class DifferentiablePropagation:
                         inputs=[bb.records, ds.shape_vec, ds.light_positions64, state.radiance,
                                 ds.light_falloff, self.weight, shading_grad, plg, int(has_pl), CHUNK, 0],
                         outputs=[value_grad, rad_grad, falloff_pos], device=dev, record_tape=False,
-                        threads=ds.threads, split_axis=1, offset="b0", partial=("radiance_grad", "position_grad"),
+                        threads=threads_for(nl * n, "cells", ds.threads), split_axis=1, offset="b0",
+                        partial=("radiance_grad", "position_grad"),
                         pieces=SHADE_PIECES)
         if absorption_grad is None and not want_position:
             return None
@@ -228,7 +229,8 @@ class DifferentiablePropagation:
             parallel_launch(ka.bresenham_adjoint, dim=(nl, ds.n_rays),
                             inputs=[state.transmission, ds.shape_vec, ds.light_cells, ds.ray_ends, ds.all_rays,
                                     value_grad],
-                            outputs=[absorption_grad], device=dev, record_tape=False, threads=ds.threads,
+                            outputs=[absorption_grad], device=dev, record_tape=False,
+                            threads=threads_for(nl * ds.n_rays * max(ds.shape3), "ray_steps", ds.threads),
                             split_axis=1, sliced={"ray_ids": 0}, partial=("absorption_grad",),
                             pieces=float_pieces(12 * n, most=BRESENHAM_PIECES))
             return None
@@ -242,12 +244,14 @@ class DifferentiablePropagation:
                                 wp.vec3i(*state.box_hi), state.bricks, wp.vec3i(*grad_lo), wp.vec3i(*grad_hi),
                                 ds.all_cells, self.samples,
                                 ds.jitter, bb.records, value_grad, int(want_position)],
-                        outputs=[sigma_grad, pos_cells], device=dev, record_tape=False, threads=ds.threads,
+                        outputs=[sigma_grad, pos_cells], device=dev, record_tape=False,
+                        threads=threads_for(nl * n, "segments", ds.threads),
                         split_axis=1, sliced={"cell_ids": 0, **({"position_grad": 1} if want_position else {})},
                         partial=("sigma_grad",), pieces=float_pieces(12 * n))
         if absorption_grad is not None:
             parallel_launch(ka.accumulate_absorption_grad, dim=(n,), inputs=[sigma_grad, state.transmission, 1],
-                            outputs=[absorption_grad], device=dev, record_tape=False, threads=ds.threads,
+                            outputs=[absorption_grad], device=dev, record_tape=False,
+                            threads=threads_for(n, "cells", ds.threads),
                             sliced={"raw": 0, "transmission": 0, "absorption_grad": 0})
         if not want_position:
             return None

@@ -69,11 +69,12 @@ def take(shape, dtype, *, zero: bool, threads: int = 1) -> np.ndarray:
 def fill_zero(array: np.ndarray, threads: int = 1):
     """Zero a C-contiguous array, in one contiguous slice per thread (``ndarray.fill`` releases
     the GIL; two threads zero 64 MB in 3.5 ms instead of 5.2 ms on the 2-core test machine, whose
-    memory bandwidth is what limits it)."""
-    from .threads import bounds, run_pieces
+    memory bandwidth is what limits it), one thread per ``GRAIN["bytes"]`` at most
+    (``warp_mas.threads.threads_for``)."""
+    from .threads import bounds, run_pieces, threads_for
 
     flat = array.reshape(-1)
-    pieces = bounds(flat.shape[0], max(1, int(threads)) if array.nbytes >= MIN_BYTES else 1)
+    pieces = bounds(flat.shape[0], threads_for(array.nbytes, "bytes", max(1, int(threads))))
     run_pieces(len(pieces), lambda _worker, k: flat[pieces[k][0]:pieces[k][1]].fill(0), len(pieces))
 
 

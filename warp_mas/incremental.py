@@ -98,7 +98,7 @@ from .propagate import (cast_bresenham, cast_exact, check_memory, exact_work, ma
                         scene_constants, shade)
 from .result import Result
 from .scene import Scene, validate_absorption
-from .threads import check_threads, parallel_launch
+from .threads import check_threads, parallel_launch, threads_for
 
 __all__ = ["Propagator", "ChangeRecord", "changed_boxes", "shadow_window", "MAX_BOXES"]
 
@@ -765,7 +765,8 @@ class Propagator:
                 # CPU threads take whole lights (each light's list is appended to by one thread)
                 parallel_launch(ka.select_rays, dim=(ds.n_lights, ds.n_rays),
                                 inputs=[ds.light_cells, ds.ray_ends, ds.shape_vec, box_lo, box_hi, changed],
-                                outputs=[counts, ids], device=self.device, threads=ds.threads,
+                                outputs=[counts, ids], device=self.device,
+                                threads=threads_for(ds.n_lights * ds.n_rays, "cells", ds.threads),
                                 sliced={"light_cells": 0, "counts": 0, "ray_ids": 0})
                 self._changed_mask(change.cells, 0)
                 n_sel = counts.numpy()
@@ -940,7 +941,8 @@ class Propagator:
                                 wp.vec3i(*np.subtract(hi, lo)), ds.light_positions64, ds.light_radiance,
                                 ds.light_falloff, wp.float64(scale), wp.float64(factor), 0],
                         outputs=[per_light, shading, wp.empty(0, dtype=vec3l, device=self.device)],
-                        device=self.device, threads=ds.threads, offset="k0")
+                        device=self.device, threads=threads_for(ds.n_lights * n_window, "cells", ds.threads),
+                        offset="k0")
         return n_window
 
 

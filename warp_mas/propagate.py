@@ -28,7 +28,7 @@ from .kernels.records import vec4d
 from .result import Result
 from .scene import Scene
 from .orthants import NO_SPLIT, cast_in_groups
-from .threads import check_threads, enough_lights, parallel_launch
+from .threads import check_threads, enough_lights, parallel_launch, threads_for
 
 METHODS = ("bresenham", "exact")
 COMBINES = ("mean", "sum")
@@ -63,11 +63,13 @@ def cast_bresenham(dscene: DeviceScene, blackboard: Blackboard, ray_ids: wp.arra
 
     On CPU threads: by light when there are enough lights (each thread writes its own lights'
     records), else by the orthant of the rays' ends around each light
-    (``warp_mas.orthants``); either way no two threads write the same record."""
+    (``warp_mas.orthants``); either way no two threads write the same record. A thread more
+    only for each ``GRAIN["ray_steps"]`` steps the rays may take (``threads_for``)."""
     if ray_ids.shape[0] == 0:
         return
     absorption = dscene.absorption if absorption is None else absorption
-    threads = dscene.threads if dscene.device.is_cpu else 1
+    bound = dscene.n_lights * ray_ids.shape[0] * max(dscene.shape3)  # steps, at most
+    threads = threads_for(bound, "ray_steps", dscene.threads) if dscene.device.is_cpu else 1
     if threads > 1 and not enough_lights(dscene.n_lights, threads):
         cast_in_groups(absorption, dscene.shape3, dscene.light_cells, dscene.light_cells_np, dscene.ray_ends,
                        dscene.ray_ends_np, ray_ids, sign, blackboard.records, dscene.ray_steps, threads,
@@ -95,7 +97,7 @@ def cast_exact(dscene: DeviceScene, blackboard: Blackboard, cell_ids: wp.array, 
                 int(samples), dscene.jitter],
         outputs=[blackboard.records],
         device=dscene.device,
-        threads=dscene.threads,
+        threads=threads_for(dscene.n_lights * cell_ids.shape[0], "segments", dscene.threads),
         split_axis=1,
         sliced={"cell_ids": 0},
     )
@@ -145,7 +147,7 @@ def _no_fixed(device) -> wp.array:
 def launch_shade(dscene: DeviceScene, blackboard: Blackboard, radiance: wp.array, constants: tuple[float, float],
                  per_light: wp.array, shading: wp.array | None, record_tape: bool = True, fixed: wp.array | None = None):
     """Launch the shading reduction: a row of cells per Warp thread on the CPU (CPU threads
-    take slices of the rows), a cell on a GPU.
+    take slices of the rows, a thread for each ``GRAIN["cells"]`` light-cells), a cell on a GPU.
 
     ``constants`` is ``(scale, factor)`` (``combine_constants``). With ``fixed`` the lights'
     fixed-point sum is added to it instead of writing ``shading``."""
@@ -165,7 +167,7 @@ def launch_shade(dscene: DeviceScene, blackboard: Blackboard, radiance: wp.array
         outputs=[per_light, shading, _no_fixed(dscene.device) if fixed is None else fixed],
         device=dscene.device,
         record_tape=record_tape,
-        threads=dscene.threads,
+        threads=threads_for(dscene.n_lights * dscene.n_cells, "cells", dscene.threads),
         offset="row0",
     )
 

@@ -102,6 +102,26 @@ def enough_lights(n_lights: int, threads: int) -> bool:
     return threads > 1 and n_lights >= threads and (n_lights % threads == 0 or n_lights >= 4 * threads)
 
 
+#: The least work worth handing to one more thread (:func:`threads_for`), per kind of launch:
+#: ``ray_steps`` (a Bresenham cast: rays x their longest possible walk), ``segments`` (the exact
+#: gather: lights x cells), ``cells`` (the shading: lights x cells) and ``bytes`` (zeroing a
+#: buffer). Below it the split's fixed costs (waking an
+#: idle core, one launch per piece, each holding the GIL while Warp packs its arguments, the
+#: scratch buffers) take more than the second core gives. Measured on the 2-core test machine,
+#: whole ``propagate`` of the 2D room with one light, two threads against one: with every launch
+#: split, 0.31x at 64^2, 0.64x at 256^2, 0.9x at 384^2, 1.1-1.2x at 512^2; with these grains
+#: 1.0-1.1x up to 384^2 (one thread) and 1.15x at 512^2 (two). Exact mode, every launch split:
+#: 0.82x at 64^2, 1.2x at 128^2 (each segment walks many cells, so it pays sooner).
+GRAIN = {"ray_steps": 3 << 17, "segments": 1 << 13, "cells": 1 << 17, "bytes": 4 << 20}
+
+
+def threads_for(work: int, kind: str, threads: int) -> int:
+    """``threads``, or fewer where ``work`` (of ``kind``, a key of :data:`GRAIN`) gives each
+    thread less than its grain: at least 1. The result never depends on it (every split is
+    bit-identical), only the time."""
+    return int(max(1, min(int(threads), int(work) // GRAIN[kind])))
+
+
 #: Scratch memory one float scatter may use for its fixed pieces (see :func:`float_pieces`).
 FLOAT_SCRATCH_BYTES = 256 << 20
 

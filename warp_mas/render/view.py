@@ -56,7 +56,7 @@ from ..device_scene import absorbing_box
 from ..kernels.walk import step_axis, step_cross, step_end, walk_begin, walk_misses
 from ..result import Result
 from ..scene import Scene
-from ..threads import check_threads, parallel_launch, resolve_threads
+from ..threads import check_threads, parallel_launch, resolve_threads, threads_for
 from .camera import Camera
 from .image import ViewImage
 
@@ -438,7 +438,7 @@ class ViewRenderer:
                 ],
                 outputs=[image],
                 device=self.device,
-                threads=self.threads,
+                threads=threads_for(camera.size[0] * camera.size[1], "segments", self.threads),  # a ray per pixel
                 offset="row0",
             )
         return image
