@@ -141,7 +141,7 @@ class DifferentiablePropagation:
         transmission = wp.empty(n, dtype=wp.vec3, device=dev)
         extinction = wp.empty(n, dtype=wp.vec3, device=dev)
         parallel_launch(ka.materials, dim=(n,), inputs=[absorption], outputs=[transmission, extinction], device=dev,
-                        record_tape=False, threads=threads_for(n, "cells", ds.threads),
+                        record_tape=False, threads=threads_for(n, "cells", ds.threads), balance=1,
                         sliced={"absorption": 0, "transmission": 0, "extinction": 0})
         box_lo, box_hi = self._absorbing_box(absorption)
         bricks = make_bricks(extinction, ds.shape3, dev) if self.method == "exact" else None
@@ -251,7 +251,7 @@ class DifferentiablePropagation:
         if absorption_grad is not None:
             parallel_launch(ka.accumulate_absorption_grad, dim=(n,), inputs=[sigma_grad, state.transmission, 1],
                             outputs=[absorption_grad], device=dev, record_tape=False,
-                            threads=threads_for(n, "cells", ds.threads),
+                            threads=threads_for(n, "cells", ds.threads), balance=1,
                             sliced={"raw": 0, "transmission": 0, "absorption_grad": 0})
         if not want_position:
             return None

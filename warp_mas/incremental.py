@@ -942,7 +942,7 @@ class Propagator:
                                 ds.light_falloff, wp.float64(scale), wp.float64(factor), 0],
                         outputs=[per_light, shading, wp.empty(0, dtype=vec3l, device=self.device)],
                         device=self.device, threads=threads_for(ds.n_lights * n_window, "cells", ds.threads),
-                        offset="k0")
+                        balance=1, offset="k0")
         return n_window
 
 

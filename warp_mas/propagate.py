@@ -168,6 +168,7 @@ def launch_shade(dscene: DeviceScene, blackboard: Blackboard, radiance: wp.array
         device=dscene.device,
         record_tape=record_tape,
         threads=threads_for(dscene.n_lights * dscene.n_cells, "cells", dscene.threads),
+        balance=1,  # rows of equal cost
         offset="row0",
     )
 

@@ -300,7 +300,7 @@ def _reduce_into(outs: list, parts: list[list], threads: int):
 
 def parallel_launch(kernel, dim, inputs, outputs=(), *, device, threads=None, split_axis: int = 0,
                     sliced: dict | None = None, offset: str | None = None, partial: tuple = (),
-                    pieces: int | None = None, record_tape: bool = True):
+                    pieces: int | None = None, balance: int = PIECES_PER_THREAD, record_tape: bool = True):
     """``wp.launch(kernel, dim, inputs, outputs, device)``, split over CPU threads.
 
     Parameters
@@ -324,6 +324,11 @@ def parallel_launch(kernel, dim, inputs, outputs=(), *, device, threads=None, sp
         A fixed number of pieces with one buffer each, added in order: required when a
         ``partial`` output is a float array, so that the sum's order never depends on the
         thread count. Choose it from the problem size only.
+    balance : int
+        Pieces per thread otherwise (``PIECES_PER_THREAD``: threads that finish early take
+        more); 1 where every index costs the same (the shading's rows), since each piece is a
+        launch of its own (at 2D 512^2 the shading on two threads took 0.75-1.1x the time of one
+        in 8 pieces, 1.25-1.35x in 2).
 
     Every piece sees exactly the values a whole launch would give it; with the partial sums
     added in a fixed order (integers: any order) the outputs are the same for every thread
@@ -378,7 +383,7 @@ def parallel_launch(kernel, dim, inputs, outputs=(), *, device, threads=None, sp
         workers = min(threads, len(ranges))
     else:
         workers = min(threads, extent)
-        ranges = bounds(extent, workers * PIECES_PER_THREAD if not partial_idx or workers > 1 else 1)
+        ranges = bounds(extent, workers * max(1, int(balance)) if not partial_idx or workers > 1 else 1)
         buffers = {w: {i: scratch(i) for i in partial_idx} for w in range(1, workers)} if partial_idx else {}
 
         def piece(worker, k):  # into the thread's own buffers (the caller's: into the outputs)
