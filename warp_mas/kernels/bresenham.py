@@ -322,8 +322,9 @@ def bresenham_deposit_strips(
     does not matter: the records are the same, bit for bit.
 
     ``walk[l, r]`` (``c, ea, eb, k``) and ``energy[l, r]`` (``t``) hold ray ``ray_ids[r]``'s
-    state between its turns (``k = -1``: ended); they need no initial value. Sequential launch
-    indices only (a CPU launch): a GPU runs ``bresenham_deposit``."""
+    state between its turns (``k = -1``: ended); they need no initial value. Correct on any
+    device (each launch index keeps to its own rays' state), but it pays only where a launch's
+    indices run one after the other: a GPU runs ``bresenham_deposit``."""
     l, g = wp.tid()
     home = light_cells[l]
     scale = float(sign) * FIXED_SCALE
