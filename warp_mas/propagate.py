@@ -20,7 +20,6 @@ from .blackboard import Blackboard
 from .deposit import deposit_launch
 from .device_scene import DeviceScene
 from .limits import check_record_limits, check_shading_range
-from .kernels import bresenham as kb
 from .kernels import exact as ke
 from .kernels import shading as ks
 from .kernel_cache import load_kernels, modules_for
