@@ -70,8 +70,9 @@ class DifferentiablePropagation:
     device : str, optional
         Warp device.
     threads : int, optional
-        CPU threads the kernels are split over (default ``WARP_MAS_THREADS``, else every CPU
-        this process may use); results are bit-identical for every thread count.
+        CPU threads the kernels are split over, at most (small launches use fewer; default
+        ``WARP_MAS_THREADS``, else every CPU this process may use); results are bit-identical
+        for every thread count.
 
     Arrays are flat: absorption and shading ``(n_cells,)`` of ``wp.vec3`` in raster order of
     the grid (``grid_array.reshape(-1, 3)``), per-light shading ``(n_lights, n_cells)``.
@@ -398,8 +399,9 @@ def vjp(scene: Scene, cotangent, method=None, combine=None, *, samples=None, dev
         reflected light's gradients (through every bounce, every face on its own:
         ``cluster_theta=0``) are added; ``per_light_cotangent`` is then refused.
     threads : int, optional
-        CPU threads the kernels are split over (default ``WARP_MAS_THREADS``, else every CPU
-        this process may use). The gradients are bit-identical for every thread count.
+        CPU threads the kernels are split over, at most (small launches use fewer; default
+        ``WARP_MAS_THREADS``, else every CPU this process may use). The gradients are
+        bit-identical for every thread count.
 
     Returns
     -------

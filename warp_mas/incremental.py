@@ -323,9 +323,9 @@ class Propagator:
         ``bresenham_update``, the default) rather than with two ``cast_bresenham`` passes
         (``sign=-1`` with the old, ``+1`` with the new absorption). The results are identical.
     threads : int, optional
-        CPU threads the kernels are split over (``warp_mas.threads``); default
-        ``WARP_MAS_THREADS``, else every CPU this process may use. Every frame is bit-identical
-        for every thread count.
+        CPU threads the kernels are split over (``warp_mas.threads``), at most (small launches
+        use fewer); default ``WARP_MAS_THREADS``, else every CPU this process may use. Every
+        frame is bit-identical for every thread count.
 
     Examples
     --------

@@ -387,7 +387,8 @@ def propagate(scene: Scene, method: str | None = None, combine: str | None = Non
         of device; ``result.blackboard`` is then None (the blackboards stay on the workers), and
         ``device`` is the device every worker uses (default: each worker's own default).
     threads : int, optional
-        CPU threads the kernels are split over (``warp_mas.threads``); default the
+        CPU threads the kernels are split over (``warp_mas.threads``), at most: a launch too
+        small to gain from them uses fewer (``warp_mas.threads.GRAIN``); default the
         ``WARP_MAS_THREADS`` environment variable, else every CPU this process may use. The
         result is bit-identical for every thread count. Ignored on a GPU.
     progress : callable, optional

@@ -508,8 +508,9 @@ def render_view(
     device : str, optional
         Warp device; default Warp's default device.
     threads : int, optional
-        CPU threads the render is split over (by image rows); default ``WARP_MAS_THREADS``,
-        else every CPU this process may use. The image is the same for every thread count.
+        CPU threads the render is split over (by image rows), at most (a small image uses
+        fewer); default ``WARP_MAS_THREADS``, else every CPU this process may use. The image is
+        the same for every thread count.
 
     Returns
     -------
