@@ -14,8 +14,7 @@ from warp_mas.device_scene import DeviceScene, absorbing_box
 from warp_mas.incremental import Propagator, changed_boxes, dilate, shadow_window
 from warp_mas.kernels import affected as ka
 from warp_mas.objects import Box, Disk, Sphere, rasterize
-from warp_mas.kernels.shading import vec3l
-from warp_mas.propagate import cast_bresenham, scene_constants, shade
+from warp_mas.propagate import cast_bresenham, launch_shade, scene_constants
 
 from devices import DEVICE
 
@@ -141,29 +140,33 @@ def test_shadow_window_holds_every_cell_behind_the_box():
             assert np.all(cell >= window[0]) and np.all(cell < window[1]), (origin, lo, hi, c, window)
 
 
-def test_shade_window_equals_the_shading_kernel():
-    """``shade_window`` repeats ``kernels.shading.shade``: the same values, bit for bit."""
+@pytest.mark.parametrize("n_lights", [2, 1])
+def test_a_window_shades_as_the_full_pass_and_nothing_else(n_lights):
+    """``launch_shade(window=)``, what a frame re-shades: the window's cells get the values of a
+    full shading pass, bit for bit, and no other cell is written; with one light also through
+    the shared per-light buffer. A wrong box corner, row or span shows as a mismatch inside or a
+    write outside."""
     scene = scene_3d()
+    scene = wm.Scene(scene.absorption, scene.lights[:n_lights])
     full = wm.propagate(scene, device=DEVICE)
     ds = DeviceScene(scene, DEVICE)
     bb = full.blackboard
-    reference = shade(ds, bb, "mean")
-    per_light = wp.zeros_like(reference[0])
-    shading = wp.zeros_like(reference[1])
+    constants = scene_constants(ds, "mean")
     lo, hi = (2, 3, 4), (9, 20, 13)
-    wp.launch(ka.shade_window, dim=int(np.prod(np.subtract(hi, lo))),
-              inputs=[bb.records, ds.shape_vec, wp.vec3i(*lo), wp.vec3i(*np.subtract(hi, lo)),
-                      ds.light_positions64, ds.light_radiance, ds.light_falloff,
-                      *map(wp.float64, scene_constants(ds, "mean")), 0],
-              outputs=[per_light, shading, wp.empty(0, dtype=vec3l, device=DEVICE)], device=DEVICE)
+    shading = wp.zeros(ds.n_cells, dtype=wp.vec3, device=DEVICE)
+    per_light = shading.reshape((1, ds.n_cells)) if n_lights == 1 else wp.zeros((n_lights, ds.n_cells), dtype=wp.vec3,
+                                                                                  device=DEVICE)
+    launch_shade(ds, bb, ds.light_radiance, constants, per_light, shading, window=(lo, hi))
     window = tuple(slice(a, b) for a, b in zip(lo, hi))
-    ref = reference[1].numpy().reshape(scene.shape + (3,))
+    inside = np.zeros(scene.shape, bool)
+    inside[window] = True
     got = shading.numpy().reshape(scene.shape + (3,))
-    np.testing.assert_array_equal(got[window], ref[window])
-    assert not got[:2].any()
-    ref_l = reference[0].numpy().reshape((2,) + scene.shape + (3,))
-    got_l = per_light.numpy().reshape((2,) + scene.shape + (3,))
-    np.testing.assert_array_equal(got_l[(slice(None),) + window], ref_l[(slice(None),) + window])
+    np.testing.assert_array_equal(got[inside], full.shading[inside])
+    assert not got[~inside].any()
+    got_l = per_light.numpy().reshape((n_lights,) + scene.shape + (3,))
+    np.testing.assert_array_equal(got_l[:, inside], full.per_light[:, inside])
+    assert not got_l[:, ~inside].any()
+    assert full.shading[inside].any()
 
 
 # --------------------------------------------------------------------------- frames equal full runs

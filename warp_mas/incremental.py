@@ -30,7 +30,7 @@ How a frame is updated
    box as seen from the light, :func:`shadow_window`). The absorbing box that the exact march is
    clipped to is kept exact from per-slice counts of absorbing cells.
 5. **Shading.** Only the cells of that shadow window (union over the lights) are shaded again
-   (kernel ``shade_window``: the arithmetic of the full shading pass), into the propagator's own
+   (the full shading pass's kernel, on the window's box: ``launch_shade(window=)``), into the propagator's own
    output buffers; each :class:`~warp_mas.result.Result` gets copies it owns.
 
 The old and the new field (the absorption for Bresenham, its extinction for exact mode) are
@@ -93,9 +93,8 @@ from .device_scene import DeviceScene, extinction_of
 from .kernels import affected as ka
 from .kernel_cache import load_kernels, modules_for
 from .kernels.exact import BRICK_SIZE, brick_count
-from .kernels.shading import vec3l
-from .propagate import (cast_bresenham, cast_exact, check_memory, exact_work, make_result, resolve_settings,
-                        scene_constants, shade)
+from .propagate import (cast_bresenham, cast_exact, check_memory, exact_work, launch_shade, make_result,
+                        resolve_settings, scene_constants, shade)
 from .result import Result
 from .scene import Scene, validate_absorption
 from .threads import check_threads, parallel_launch, threads_for
@@ -934,15 +933,8 @@ class Propagator:
             shade(ds, bb, self.combine, *self._outputs)
             return n_window
         per_light, shading = self._outputs
-        scale, factor = scene_constants(ds, self.combine)
-        lo, hi = window
-        parallel_launch(ka.shade_window, dim=(n_window,),
-                        inputs=[bb.records, ds.shape_vec, wp.vec3i(*lo),
-                                wp.vec3i(*np.subtract(hi, lo)), ds.light_positions64, ds.light_radiance,
-                                ds.light_falloff, wp.float64(scale), wp.float64(factor), 0],
-                        outputs=[per_light, shading, wp.empty(0, dtype=vec3l, device=self.device)],
-                        device=self.device, threads=threads_for(ds.n_lights * n_window, "cells", ds.threads),
-                        balance=1, offset="k0")
+        launch_shade(ds, bb, ds.light_radiance, scene_constants(ds, self.combine), per_light, shading,
+                     window=tuple(tuple(int(v) for v in corner) for corner in window))
         return n_window
 
 

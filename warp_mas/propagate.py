@@ -144,13 +144,18 @@ def _no_fixed(device) -> wp.array:
 
 
 def launch_shade(dscene: DeviceScene, blackboard: Blackboard, radiance: wp.array, constants: tuple[float, float],
-                 per_light: wp.array, shading: wp.array | None, record_tape: bool = True, fixed: wp.array | None = None):
+                 per_light: wp.array, shading: wp.array | None, record_tape: bool = True, fixed: wp.array | None = None,
+                 window: tuple | None = None):
     """Launch the shading reduction: a row of cells per Warp thread on the CPU (CPU threads
     take slices of the rows, a thread for each ``GRAIN["cells"]`` light-cells), a cell on a GPU.
 
     ``constants`` is ``(scale, factor)`` (``combine_constants``). With ``fixed`` the lights'
-    fixed-point sum is added to it instead of writing ``shading``."""
-    nz, ny, nx = dscene.shape3
+    fixed-point sum is added to it instead of writing ``shading``. ``window``: ``(lo, hi)``
+    3D cell corners (``hi`` exclusive) of the box to shade, default the whole grid."""
+    lo, hi = ((0, 0, 0), dscene.shape3) if window is None else window
+    nz, ny, nx = (int(h) - int(l) for l, h in zip(lo, hi))
+    if nz * ny * nx <= 0:
+        return
     span = ks.row_span(dscene.device, nx)
     scale, factor = constants
     if shading is None:
@@ -161,12 +166,12 @@ def launch_shade(dscene: DeviceScene, blackboard: Blackboard, radiance: wp.array
     parallel_launch(
         ks.shade_kernel(blackboard.records.dtype),
         dim=(nz * ny, (nx + span - 1) // span),
-        inputs=[blackboard.records, dscene.shape_vec, dscene.light_positions64,
+        inputs=[blackboard.records, dscene.shape_vec, wp.vec3i(*lo), wp.vec3i(nz, ny, nx), dscene.light_positions64,
                 radiance, dscene.light_falloff, wp.float64(scale), wp.float64(factor), span, 0],
         outputs=[per_light, shading, _no_fixed(dscene.device) if fixed is None else fixed],
         device=dscene.device,
         record_tape=record_tape,
-        threads=threads_for(dscene.n_lights * dscene.n_cells, "cells", dscene.threads),
+        threads=threads_for(dscene.n_lights * nz * ny * nx, "cells", dscene.threads),
         balance=1,  # rows of equal cost
         offset="row0",
     )

@@ -33,7 +33,6 @@ import warp as wp
 from .bresenham import axis_strides, bresenham_advance, bresenham_start, cell_index, factor
 from .records import to_record, vec4l, vec4d
 from .exact import clip_to_box
-from .shading import shade_cell, vec3l
 
 
 @wp.func
@@ -264,35 +263,7 @@ def sum_counts(records: wp.array2d(dtype=Any), per_thread: int, block_stride: in
     wp.atomic_add(total, 0, s)
 
 
-@wp.kernel(enable_backward=False)
-def shade_window(
-    records: wp.array2d(dtype=Any),
-    shape: wp.vec3i,
-    window_lo: wp.vec3i,
-    window_shape: wp.vec3i,
-    light_positions: wp.array(dtype=wp.vec3d),
-    light_radiance: wp.array(dtype=wp.vec3),
-    light_falloff: wp.array(dtype=wp.int32),
-    scale: wp.float64,
-    factor: wp.float64,
-    k0: int,
-    per_light: wp.array2d(dtype=wp.vec3),
-    shading: wp.array(dtype=wp.vec3),
-    fixed: wp.array(dtype=vec3l),
-):
-    """``warp_mas.kernels.shading.shade`` restricted to the cells of a box window (the same
-    ``shade_cell``, so the values are those of a full shading pass); launch index ``i`` shades
-    window cell ``k0 + i`` (CPU threads take slices)."""
-    k = wp.tid() + k0
-    z = window_lo[0] + k / (window_shape[1] * window_shape[2])
-    y = window_lo[1] + (k / window_shape[2]) % window_shape[1]
-    x = window_lo[2] + k % window_shape[2]
-    shade_cell(records, shape, z, y, x, light_positions, light_radiance, light_falloff,
-               scale, factor, per_light, shading, fixed)
-
-
 # Both record formats instantiated at import, so that no launch (from several CPU threads at
 # once, warp_mas.threads) creates an overload of a generic kernel.
 for _records in (vec4l, vec4d):
     wp.overload(sum_counts, {"records": wp.array2d(dtype=_records)})
-    wp.overload(shade_window, {"records": wp.array2d(dtype=_records)})

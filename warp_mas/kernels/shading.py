@@ -123,6 +123,8 @@ def shade_cell(
 def shade(
     records: wp.array2d(dtype=Any),
     shape: wp.vec3i,
+    lo: wp.vec3i,
+    box: wp.vec3i,
     light_positions: wp.array(dtype=wp.vec3d),
     light_radiance: wp.array(dtype=wp.vec3),
     light_falloff: wp.array(dtype=wp.int32),
@@ -134,20 +136,22 @@ def shade(
     shading: wp.array(dtype=wp.vec3),
     fixed: wp.array(dtype=vec3l),
 ):
-    """Every light's hard shading and their combination, for the ``span`` cells of row
-    ``row0 + i`` (row ``z * ny + y``) from ``x = k * span`` (a launch over
-    ``(nz * ny, ceil(nx / span))``; ``row0`` lets CPU threads take slices of the rows). A whole
-    row per thread keeps the CPU's per-thread cost small; one cell per thread suits a GPU.
+    """Every light's hard shading and their combination in the box of cells from ``lo``, of
+    ``box`` cells along each axis (the whole grid: ``lo = 0``, ``box = shape``), for the
+    ``span`` cells of the box's row ``row0 + i`` (row ``z * box_y + y``, from the box's corner)
+    from ``x = k * span`` (a launch over ``(box_z * box_y, ceil(box_x / span))``; ``row0`` lets
+    CPU threads take slices of the rows). A whole row per thread keeps the CPU's per-thread cost
+    small; one cell per thread suits a GPU.
 
     A scene of one light (``scale == 0``, ``shading`` written: the common case of a hard
     shadow) reads the light's constants once per row instead of once per cell: the same values
     as ``shade_cell``, in 0.4-0.6x the time on the CPU. An empty ``per_light`` there means "``shading`` is the
     per-light array too" (``warp_mas.propagate.launch_shade``): each value is stored once."""
     i, k = wp.tid()
-    z = (row0 + i) / shape[1]
-    y = (row0 + i) % shape[1]
-    x0 = k * span
-    x1 = wp.min((k + 1) * span, shape[2])
+    z = lo[0] + (row0 + i) / box[1]
+    y = lo[1] + (row0 + i) % box[1]
+    x0 = lo[2] + k * span
+    x1 = wp.min(x0 + span, lo[2] + box[2])
     if light_positions.shape[0] == 1 and fixed.shape[0] == 0 and scale == wp.float64(0.0):
         code = light_falloff[0]
         position = light_positions[0]
