@@ -379,10 +379,10 @@ def test_split_choice_weighs_balance_against_the_spill_test():
 def test_many_threads_use_the_diagonals_and_keep_the_bits(make, lights):
     scene = make(lights)
     ds = DeviceScene(scene, DEVICE, threads=1)
-    axes, _work = choose_split(scene.shape, ds.light_cells_np, 12)
+    axes, _work = choose_split(scene.shape, ds.light_cells_np, 16)
     assert max(axes) == 2  # this many threads are worth the diagonal spill test
     one = wm.propagate(scene, "bresenham", device=DEVICE, threads=1)
-    many = wm.propagate(scene, "bresenham", device=DEVICE, threads=12)
+    many = wm.propagate(scene, "bresenham", device=DEVICE, threads=16)
     assert_same_result(one, many)
 
 

@@ -61,12 +61,15 @@ def candidate_splits(shape3) -> list[tuple[int, int, int]]:
     return out
 
 
-#: CPU cost of a deposit step under each split, relative to the plain deposit, by the number
-#: of axes the grid extends in and of axis pairs whose diagonals spill (measured at 3D 128^3
-#: and 2D 1024^2, one thread, the splits and the plain deposit alternated: planes only under
-#: 1% -- a ray tests for spill cells only until it has left the planes --; in 3D one pair
-#: about 24%, all three about 37%; in 2D the one pair about 1%).
-SPLIT_COST = {(2, 1): 1.01, (3, 1): 1.24, (3, 3): 1.37}
+#: CPU cost of a cast under each diagonal split, relative to the split by planes only, by the
+#: number of axes the grid extends in and of axis pairs whose diagonals spill. Measured at 3D
+#: 128^3 and 2D 1024^2 with the strip-mined deposit, every task of the split cast on one thread,
+#: alternated with the plain cast (two runs): planes only 1.07-1.14x the plain cast (the spill
+#: test until a ray leaves the planes, a launch per task, the spills' sums); in 2D the diagonal
+#: split 1.20-1.24x (1.13x the planes); in 3D one pair 1.41-1.43x (1.25x the planes), all
+#: three 1.74-1.85x (1.6x the planes): a ray that may meet a diagonal again is tested at every
+#: step and does not get the strips.
+SPLIT_COST = {(2, 1): 1.13, (3, 1): 1.25, (3, 3): 1.6}
 
 
 def split_cost(axes) -> float:

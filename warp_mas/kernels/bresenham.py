@@ -218,10 +218,15 @@ def cast_start(absorption: wp.array(dtype=wp.vec3), shape: wp.vec3i, home: wp.ve
     error terms ``e``, transmittance ``t``), and ``steps`` the cells written if the ray ended
     here, else -1. With no axis flagged nothing is written (``spill`` is not read): ``k = 0``.
 
-    A ray that has left every flagged plane never comes back (it moves one way along each
-    axis), so with planes only (no 2 in ``split_axes``) the rest of the ray is the plain march;
-    diagonals it may meet again, and then every cell is tested to the end."""
-    planes_only = split_axes[0] < 2 and split_axes[1] < 2 and split_axes[2] < 2
+    Once a ray is on no flagged plane or diagonal, the rest of it is the plain march, unless it
+    can meet one again. It cannot meet a plane again: it moves one way along each axis. Nor
+    a diagonal of a pair that holds its major axis ``m``: ``|p_m - L_m|`` grows by one every
+    step and the other axis's distance by at most one, so once smaller it stays smaller. Only
+    the diagonal of the two other axes (3D, that pair flagged 2) can come back, and then every
+    cell is tested to the end. (Every 2D split thus leaves the test early: the diagonal split
+    cost 2.3x the plain cast when it tested every cell.)"""
+    m, a, b = walk_axes(d, n)
+    may_return = split_axes[a] > 1 and split_axes[b] > 1
     spilling = split_axes[0] != 0 or split_axes[1] != 0 or split_axes[2] != 0
     p = home
     c = cell_index(p, shape)
@@ -241,7 +246,7 @@ def cast_start(absorption: wp.array(dtype=wp.vec3), shape: wp.vec3i, home: wp.ve
             break
         k += 1
         p, c, e = bresenham_advance(p, c, e, d, s, stride, n)
-        if planes_only and slot < 0:
+        if slot < 0 and not may_return:
             break
     return c, e, k, t, steps
 
