@@ -30,14 +30,14 @@ How a frame is updated
    box as seen from the light, :func:`shadow_window`). The absorbing box that the exact march is
    clipped to is kept exact from per-slice counts of absorbing cells.
 5. **Shading.** Only the cells of that shadow window (union over the lights) are shaded again
-   (the full shading pass's kernel, on the window's box: ``launch_shade(window=)``), into the propagator's own
-   output buffers; each :class:`~warp_mas.result.Result` gets copies it owns.
+   (the full shading pass's kernel on the window's box: ``launch_shade(window=)``), into the
+   propagator's own output buffers; each :class:`~warp_mas.result.Result` gets copies it owns.
 
 The old and the new field (the absorption for Bresenham, its extinction for exact mode) are
-separate device arrays (double
-buffering): the new one is a copy of the old with the changed cells rewritten, and no array is
-written once a pass has read it, so a ``wp.Tape`` that recorded one still sees its values. Arrays
-passed to :meth:`Propagator.update` are copied, never written.
+separate device arrays (double buffering): the new one is a copy of the old with the changed
+cells rewritten, and no array is written once a pass has read it, so a ``wp.Tape`` that recorded
+one still sees its values. Arrays passed to :meth:`Propagator.update` are copied, never
+written.
 
 When an update would cost about as much as a full propagation (Bresenham: more than
 :data:`MAX_RAY_FRACTION` of all light-ray pairs selected; exact: every cell) the frame is
