@@ -63,7 +63,7 @@ from warp_mas.propagate import cast
 from warp_mas import threads as th
 from warp_mas.threads import default_threads
 
-from common import best_of, medium_3d, room_2d
+from common import medium_3d, room_2d
 
 
 class ThreadClock:
