@@ -24,10 +24,10 @@ def zeros_records(shape: tuple[int, int], device, floating: bool = False, *, zer
     """A zeroed records array (float64 records with ``floating``, else fixed-point int64;
     uninitialised with ``zeroed=False``). On the CPU it wraps a NumPy array: one that an earlier
     call used and nobody holds any more, zeroed on ``threads`` threads (``warp_mas.host_buffers``:
-    no page faults), else ``np.zeros`` (calloc: fresh pages
-    are zero already, so no pass writes them before the rays do; a 134 MB blackboard then costs
-    22 ms to allocate, zero and touch instead of 80 ms with ``wp.zeros``). The Warp array keeps
-    the NumPy buffer alive."""
+    no page faults), else a fresh one (``warp_mas.host_memory.zeros``, in huge pages where the
+    system offers them: fresh pages are zero already, so no pass writes them before the rays
+    do; a 134 MB blackboard in ``np.zeros`` pages cost 22 ms to allocate, zero and touch, 80 ms
+    with ``wp.zeros``). The Warp array keeps the NumPy buffer alive."""
     dtype, np_dtype = (vec4d, np.float64) if floating else (vec4l, np.int64)
     if device.is_cpu:
         host = host_buffers.take(tuple(shape) + (4,), np_dtype, zero=zeroed, threads=threads)

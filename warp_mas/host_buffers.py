@@ -17,6 +17,8 @@ import threading
 
 import numpy as np
 
+from . import host_memory
+
 #: Bytes of arrays remembered at most (arrays in use by a Result count too).
 KEEP_BYTES = 256 << 20
 
@@ -35,8 +37,9 @@ def _free_at(i: int) -> bool:
 
 def take(shape, dtype, *, zero: bool, threads: int = 1) -> np.ndarray:
     """A C-contiguous array of ``shape`` and ``dtype``: a remembered one that is free (zeroed
-    when ``zero``, in slices on ``threads`` threads), else a new one (``np.zeros`` or
-    ``np.empty``). It is remembered for later."""
+    when ``zero``, in slices on ``threads`` threads), else a new zeroed one
+    (``warp_mas.host_memory.zeros``: in huge pages where the system offers them). It is
+    remembered for later."""
     shape = tuple(int(n) for n in shape)
     dtype = np.dtype(dtype)
     nbytes = int(np.prod(shape)) * dtype.itemsize
@@ -57,7 +60,7 @@ def take(shape, dtype, *, zero: bool, threads: int = 1) -> np.ndarray:
                         held -= _kept.pop(i).nbytes
                     else:
                         i += 1
-            fresh = np.zeros(shape, dtype) if zero else np.empty(shape, dtype)
+            fresh = host_memory.zeros(shape, dtype)  # zero either way (huge pages where offered)
             if held + nbytes <= KEEP_BYTES:
                 _kept.append(fresh)
             return fresh

@@ -219,13 +219,16 @@ _buffers: dict[tuple, list[np.ndarray]] = {}
 
 
 def take_buffer(shape: tuple, dtype) -> np.ndarray:
-    """A zeroed host buffer: a kept one (zero by invariant) or a fresh ``np.zeros``."""
+    """A zeroed host buffer: a kept one (zero by invariant) or a fresh one
+    (``warp_mas.host_memory.zeros``)."""
     key = (tuple(shape), np.dtype(dtype).str)
     with _buffers_lock:
         kept = _buffers.get(key)
         if kept:
             return kept.pop()
-    return np.zeros(shape, dtype)
+    from .host_memory import zeros
+
+    return zeros(shape, dtype)
 
 
 def give_back_buffer(buffer: np.ndarray):
