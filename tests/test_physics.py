@@ -113,6 +113,39 @@ def test_anti_aliasing_error_falls_with_samples():
     assert errors[3] < 0.25 * errors[0], errors
 
 
+@pytest.mark.parametrize("shape", [(200, 260), (70, 50, 90)])
+def test_exact_march_jumps_across_cubes_of_empty_bricks_bit_for_bit(shape):
+    """A sparse scene whose empty space spans several bricks: marching with the brick distance
+    field (jumps across whole cubes of empty bricks), with every empty brick at distance 1 (one
+    brick a jump) and with no empty brick (every cell) gives the same records, bit for bit."""
+    from warp_mas.blackboard import Blackboard
+    from warp_mas.device_scene import DeviceScene
+    from warp_mas.propagate import cast_exact
+
+    rng = np.random.default_rng(11)
+    grid = np.zeros(shape + (3,), np.float32)
+    for _ in range(4):  # a few small absorbers far apart: wide empty cubes between them
+        lo = rng.integers(0, np.array(shape) - 3)
+        grid[tuple(slice(int(a), int(a) + 3) for a in lo)] = rng.choice([1.0, 0.4]) * rng.uniform(0.3, 1.0, 3)
+    light = tuple(float(v) for v in rng.uniform(0.5, np.array(shape) - 0.5))
+    scene = wm.Scene(grid, [wm.PointLight(light)])
+    boards = []
+    for variant in ("distance", "one brick", "every cell"):
+        ds = DeviceScene(scene, DEVICE)
+        field = ds.bricks.numpy()
+        if variant == "distance":
+            assert field.max() >= 3, "the scene should have cubes of empty bricks"
+        elif variant == "one brick":
+            ds._bricks = wp.array(np.minimum(field, 1), dtype=wp.uint8, device=ds.device)
+        else:
+            ds._bricks = wp.zeros_like(ds.bricks)
+        board = Blackboard(1, scene.shape, ds.device, floating=True)
+        cast_exact(ds, board, ds.all_cells, 1)
+        boards.append(board.records.numpy())
+    np.testing.assert_array_equal(boards[0], boards[2])
+    np.testing.assert_array_equal(boards[1], boards[2])
+
+
 @pytest.mark.parametrize("samples", [1, 3])
 def test_exact_march_skips_empty_bricks_without_changing_the_result(samples):
     """Jumping across bricks of empty cells only skips additions of 0: the result equals a
@@ -134,8 +167,8 @@ def test_exact_march_skips_empty_bricks_without_changing_the_result(samples):
     skipping = wm.propagate(scene, method="exact", samples=samples, device=DEVICE)
     assert 0 < skipping.device_shading.shape[0]
     every_cell = DeviceScene(scene, DEVICE)
-    assert 0 in every_cell.bricks.numpy(), "the scene should have empty bricks"
-    every_cell._bricks = wp.ones_like(every_cell.bricks)  # pretend every brick is occupied
+    assert (every_cell.bricks.numpy() > 0).any(), "the scene should have empty bricks"
+    every_cell._bricks = wp.zeros_like(every_cell.bricks)  # pretend every brick absorbs
     board = Blackboard(2, scene.shape, every_cell.device, floating=True)
     cast_exact(every_cell, board, every_cell.all_cells, samples)
     _, shading = shade(every_cell, board, "mean")

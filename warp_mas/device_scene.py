@@ -14,7 +14,8 @@ import numpy as np
 import warp as wp
 
 from . import host_buffers
-from .kernels.exact import brick_count, mark_bricks
+from .bricks import brick_distance
+from .kernels.exact import BRICK_SIZE, brick_count, mark_bricks
 from .kernels.shading import FALLOFF_CODES
 from .quiet import init_warp
 from .rays import boundary_cells, light_cells, volume_positions, volume_shape
@@ -71,11 +72,20 @@ def upload_vec3(values: np.ndarray, device) -> wp.array:
 
 
 def make_bricks(extinction: wp.array, shape3, device) -> wp.array:
-    """The brick occupancy of an extinction field (flat ``(n_cells,)`` vec3) on ``device``."""
-    bricks = wp.zeros(brick_count(shape3), dtype=wp.uint8, device=device)
-    wp.launch(mark_bricks, dim=tuple(shape3), inputs=[extinction, wp.vec3i(*shape3)], outputs=[bricks],
+    """The march's brick field of an extinction field (flat ``(n_cells,)`` vec3) on ``device``:
+    per brick, the distance in bricks to the nearest one that absorbs
+    (``warp_mas.bricks.brick_distance`` of the occupancy ``kernels.exact.mark_bricks`` marks)."""
+    occupied = wp.zeros(brick_count(shape3), dtype=wp.uint8, device=device)
+    wp.launch(mark_bricks, dim=tuple(shape3), inputs=[extinction, wp.vec3i(*shape3)], outputs=[occupied],
               device=device, record_tape=False)
-    return bricks
+    return upload_bricks(occupied.numpy() != 0, shape3, device)
+
+
+def upload_bricks(occupied: np.ndarray, shape3, device) -> wp.array:
+    """The march's brick field (``brick_distance``) of a flat brick occupancy, on ``device``."""
+    grid = tuple(-(-int(n) // BRICK_SIZE) for n in shape3)
+    distance = brick_distance(np.asarray(occupied, bool).reshape(grid)).reshape(-1)
+    return wp.array(distance, dtype=wp.uint8, device=device)
 
 
 @functools.lru_cache(maxsize=8)
@@ -178,8 +188,9 @@ class DeviceScene:
 
     @property
     def bricks(self) -> wp.array:
-        """Per brick of 16**3 cells, 1 if any of them absorbs (``kernels.exact.mark_bricks``):
-        what lets the exact march jump across empty space."""
+        """Per brick of 16**3 cells, the distance in bricks to the nearest one that absorbs (0
+        for such a brick; ``warp_mas.bricks``): what lets the exact march jump across empty
+        space."""
         if self._bricks is None:
             self._bricks = make_bricks(self.extinction, self.shape3, self.device)
         return self._bricks

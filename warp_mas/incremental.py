@@ -89,7 +89,7 @@ import numpy as np
 import warp as wp
 
 from .blackboard import Blackboard
-from .device_scene import DeviceScene, extinction_of
+from .device_scene import DeviceScene, extinction_of, upload_bricks
 from .kernels import affected as ka
 from .kernel_cache import load_kernels, modules_for
 from .kernels.exact import BRICK_SIZE, brick_count
@@ -920,9 +920,9 @@ class Propagator:
         self._upload_bricks()
 
     def _upload_bricks(self):
-        """Exact mode: the brick occupancy the march reads, from the per-brick counts (a new
-        array each time, like the field)."""
-        self._bricks = wp.array((self._brick_counts > 0).astype(np.uint8), dtype=wp.uint8, device=self.device)
+        """Exact mode: the brick field the march reads (``warp_mas.bricks``), from the per-brick
+        counts (a new array each time, like the field)."""
+        self._bricks = upload_bricks(self._brick_counts > 0, self._shape3, self.device)
 
     def _shade_window(self, window) -> int:
         ds, bb = self._dscene, self._blackboard

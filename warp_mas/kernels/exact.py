@@ -49,14 +49,16 @@ def clip_to_box(p: wp.vec3, d: wp.vec3, lo: wp.vec3, hi: wp.vec3) -> wp.vec2:
 
 
 @wp.func
-def brick_room(c: int, s: int, n: int, left: int) -> int:
-    """Crossings along one axis that keep cell index ``c`` (moving by ``s``) inside its brick
-    of ``BRICK`` cells (the grid has ``n`` cells on that axis), at most ``left``."""
+def region_room(c: int, s: int, n: int, left: int, r: int) -> int:
+    """Crossings along one axis that keep cell index ``c`` (moving by ``s``) inside the cube of
+    bricks within ``r`` of its own brick (``r = 0``: the brick itself), on a grid of ``n`` cells
+    along that axis, at most ``left``."""
     room = int(0)
+    b = c >> BRICK_SHIFT
     if s > 0:
-        room = wp.min(((c >> BRICK_SHIFT) + 1) << BRICK_SHIFT, n) - 1 - c
+        room = wp.min((b + r + 1) << BRICK_SHIFT, n) - 1 - c
     elif s < 0:
-        room = c & (BRICK - 1)
+        room = c - wp.max((b - r) << BRICK_SHIFT, 0)
     return wp.min(room, left)
 
 
@@ -73,11 +75,14 @@ def optical_depth(
     """Integral of the extinction along the straight segment from ``p`` to ``q``.
 
     Only the part of the segment inside ``[box_lo, box_hi)`` (the cells that hold any
-    absorption) is walked (``walk.walk_begin``): outside it the extinction is zero. Inside, a
-    brick of ``BRICK**3`` cells with no absorption (``bricks[b] == 0``, see
-    ``device_scene.brick_occupancy``) is crossed in one jump (``walk.step_jump``). A piece of
-    length 0 (the segment touches a cell at an edge or corner) adds nothing. The march carries
-    only the walk and the additive ``tau``; nothing multiplies across iterations.
+    absorption) is walked (``walk.walk_begin``): outside it the extinction is zero. Inside,
+    ``bricks`` holds, per brick of ``BRICK**3`` cells, the distance in bricks to the nearest
+    brick that absorbs (``warp_mas.bricks.brick_distance``): entering a brick at distance
+    ``k >= 1``, the walk crosses the empty cube of bricks within ``k - 1`` of it in one jump
+    (``walk.step_jump``). The field is read only on entering a brick (a walk inside an
+    absorbing brick does not look it up again at every cell: 1.11-1.16x). A piece of length 0
+    (the segment touches a cell at an edge or corner) adds nothing. The march carries only the
+    walk and the additive ``tau``; nothing multiplies across iterations.
     """
     tau = wp.vec3(0.0)
     if box_hi[0] <= box_lo[0] or box_hi[1] <= box_lo[1] or box_hi[2] <= box_lo[2]:
@@ -99,16 +104,20 @@ def optical_depth(
     nxt = w.next
     t = w.t
     going = int(1)
+    entered = int(1)  # the walk has just entered a brick: look it up
     while going != 0:
         if tau[0] > opaque and tau[1] > opaque and tau[2] > opaque:
             return wp.vec3(OPAQUE_DEPTH)
-        if left[0] + left[1] + left[2] > 0:
-            if bricks[((cell[0] >> BRICK_SHIFT) * nb1 + (cell[1] >> BRICK_SHIFT)) * nb2 + (cell[2] >> BRICK_SHIFT)] \
-                    == wp.uint8(0):
-                # an empty brick: take every crossing that stays inside it at once (they add 0)
-                room = wp.vec3i(brick_room(cell[0], step[0], shape[0], left[0]),
-                                brick_room(cell[1], step[1], shape[1], left[1]),
-                                brick_room(cell[2], step[2], shape[2], left[2]))
+        if entered != 0 and left[0] + left[1] + left[2] > 0:
+            entered = 0
+            r = int(bricks[((cell[0] >> BRICK_SHIFT) * nb1 + (cell[1] >> BRICK_SHIFT)) * nb2
+                           + (cell[2] >> BRICK_SHIFT)]) - 1
+            if r >= 0:
+                # empty space: take every crossing that stays inside the cube of empty bricks
+                # within r of this one at once (they add 0); the next crossing leaves the cube
+                room = wp.vec3i(region_room(cell[0], step[0], shape[0], left[0], r),
+                                region_room(cell[1], step[1], shape[1], left[1], r),
+                                region_room(cell[2], step[2], shape[2], left[2], r))
                 if room[0] + room[1] + room[2] > 0:
                     jc, jl, jn, jt = step_jump(p, d, step, cell, left, nxt, t, room)
                     if jl[0] + jl[1] + jl[2] < left[0] + left[1] + left[2]:
@@ -125,7 +134,11 @@ def optical_depth(
         if axis < 0:
             going = 0
         else:
+            was = cell
             cell, left, nxt = step_cross(p, d, step, cell, left, nxt, axis)
+            if (was[0] >> BRICK_SHIFT) != (cell[0] >> BRICK_SHIFT) or (was[1] >> BRICK_SHIFT) != (cell[1] >> BRICK_SHIFT) \
+                    or (was[2] >> BRICK_SHIFT) != (cell[2] >> BRICK_SHIFT):
+                entered = 1
     return tau * wp.length(d)
 
 
@@ -137,7 +150,8 @@ def brick_count(shape) -> int:
 @wp.kernel(enable_backward=False)
 def mark_bricks(sigma: wp.array(dtype=wp.vec3), shape: wp.vec3i, bricks: wp.array(dtype=wp.uint8)):
     """``bricks[b] = 1`` for each brick that holds a cell with any extinction (``bricks`` starts
-    at zeros; concurrent writes all store 1)."""
+    at zeros; concurrent writes all store 1): the occupancy ``warp_mas.bricks.brick_distance``
+    turns into the field the march reads."""
     z, y, x = wp.tid()
     e = sigma[(z * shape[1] + y) * shape[2] + x]
     if e[0] > 0.0 or e[1] > 0.0 or e[2] > 0.0:
