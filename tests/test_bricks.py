@@ -40,3 +40,29 @@ def test_distances_stop_at_the_largest_byte():
     occupied[0, 0, 0] = True
     got = brick_distance(occupied)
     assert got[0, 0, 254] == 254 and (got[0, 0, 255:] == MAX_DISTANCE).all()
+
+
+@pytest.mark.parametrize("shape3", [(1, 45, 70), (37, 29, 45), (16, 32, 17), (1, 1, 5)])
+@pytest.mark.parametrize("threads", [1, 3])
+def test_brick_occupancy_matches_the_marking_kernel(shape3, threads, monkeypatch):
+    """NumPy's occupancy (the CPU's) against ``mark_bricks`` (a GPU's), on sparse fields with
+    absorbers in one channel only, on brick faces and in partial bricks at the grid's edge."""
+    import warp as wp
+
+    from warp_mas import threads as th
+    from warp_mas.bricks import brick_occupancy
+    from warp_mas.kernels.exact import brick_count, mark_bricks
+
+    monkeypatch.setattr(th, "GRAIN", {kind: 1 for kind in th.GRAIN})  # split even these small fields
+    rng = np.random.default_rng(sum(shape3))
+    values = np.zeros(shape3 + (3,), np.float32)
+    cells = rng.integers(0, np.array(shape3), size=(4, 3))
+    for i, cell in enumerate(cells):
+        values[tuple(cell)][i % 3] = 0.25
+    values[tuple(np.array(shape3) - 1)][1] = 1e-30  # the last cell, a faint absorber
+    flat = wp.array(values.reshape(-1, 3), dtype=wp.vec3, device="cpu")
+    marked = wp.zeros(brick_count(shape3), dtype=wp.uint8, device="cpu")
+    wp.launch(mark_bricks, dim=shape3, inputs=[flat, wp.vec3i(*shape3)], outputs=[marked], device="cpu")
+    got = brick_occupancy(values.reshape(-1, 3), shape3, threads)
+    np.testing.assert_array_equal(got.reshape(-1), marked.numpy() != 0)
+    assert got.any()

@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .kernels.exact import BRICK_SIZE
+
 #: The largest distance stored (a ``uint8``): beyond it the cube is just not grown further.
 MAX_DISTANCE = 255
 
@@ -49,3 +51,33 @@ def brick_distance(occupied: np.ndarray) -> np.ndarray:
         distance[grown & ~covered] = k
         covered = grown
     return distance
+
+
+def absorbs(values: np.ndarray) -> np.ndarray:
+    """Per cell of ``(..., 3)`` values, whether any channel is above 0 (three comparisons:
+    ``np.any(values > 0, axis=-1)``, a reduction along a trailing axis of 3, took 5x as long)."""
+    return (values[..., 0] > 0) | (values[..., 1] > 0) | (values[..., 2] > 0)
+
+
+def brick_occupancy(values: np.ndarray, shape3, threads: int = 1) -> np.ndarray:
+    """Per brick, whether any of its cells has a channel above 0, for a field of ``(n_cells, 3)``
+    (or ``shape3 + (3,)``) values: the ``(nz, ny, nx)`` bricks' grid as bool. Each row of bricks
+    along x is a piece of its own, on up to ``threads`` threads (NumPy releases the GIL; one more
+    per ``GRAIN["bytes"]``), and writes only its own bricks. On one thread it takes a third to a
+    half of the time of ``kernels.exact.mark_bricks`` (3D 128^3: 6.7 ms against 21 ms; 256^3:
+    40 ms against 79 ms)."""
+    from .threads import run_pieces, threads_for
+
+    shape3 = tuple(int(n) for n in shape3)
+    grid = np.asarray(values).reshape(shape3 + (3,))
+    nb = tuple(-(-n // BRICK_SIZE) for n in shape3)
+    out = np.zeros(nb, dtype=bool)
+    starts_x = np.arange(0, shape3[2], BRICK_SIZE)
+
+    def row(_worker, k):
+        bz, by = divmod(k, nb[1])
+        cells = absorbs(grid[bz * BRICK_SIZE:(bz + 1) * BRICK_SIZE, by * BRICK_SIZE:(by + 1) * BRICK_SIZE])
+        out[bz, by] = np.logical_or.reduceat(cells.any(axis=(0, 1)), starts_x)
+
+    run_pieces(nb[0] * nb[1], row, threads_for(grid.nbytes, "bytes", max(1, int(threads))))
+    return out

@@ -14,7 +14,7 @@ import numpy as np
 import warp as wp
 
 from . import host_buffers
-from .bricks import brick_distance
+from .bricks import absorbs, brick_distance, brick_occupancy
 from .kernels.exact import BRICK_SIZE, brick_count, mark_bricks
 from .kernels.shading import FALLOFF_CODES
 from .quiet import init_warp
@@ -53,7 +53,7 @@ def absorbing_box(absorption: np.ndarray, threads: int = 1) -> tuple[tuple[int, 
     seen = [None] * len(slabs)
 
     def scan(_worker, k):
-        occupied = np.any(grid[slabs[k][0]:slabs[k][1]] > 0, axis=-1)
+        occupied = absorbs(grid[slabs[k][0]:slabs[k][1]])
         seen[k] = (occupied.any(axis=(1, 2)), occupied.any(axis=(0, 2)), occupied.any(axis=(0, 1)))
 
     run_pieces(len(slabs), scan, threads)
@@ -71,10 +71,13 @@ def upload_vec3(values: np.ndarray, device) -> wp.array:
     return wp.array(values, dtype=wp.vec3, device=device, copy=not device.is_cpu)
 
 
-def make_bricks(extinction: wp.array, shape3, device) -> wp.array:
+def make_bricks(extinction: wp.array, shape3, device, threads: int = 1) -> wp.array:
     """The march's brick field of an extinction field (flat ``(n_cells,)`` vec3) on ``device``:
     per brick, the distance in bricks to the nearest one that absorbs
-    (``warp_mas.bricks.brick_distance`` of the occupancy ``kernels.exact.mark_bricks`` marks)."""
+    (``warp_mas.bricks.brick_distance``). The occupancy comes from NumPy on the CPU (in slabs on
+    ``threads`` threads), from ``kernels.exact.mark_bricks`` on a GPU."""
+    if wp.get_device(device).is_cpu:
+        return upload_bricks(brick_occupancy(extinction.numpy(), shape3, threads), shape3, device)
     occupied = wp.zeros(brick_count(shape3), dtype=wp.uint8, device=device)
     wp.launch(mark_bricks, dim=tuple(shape3), inputs=[extinction, wp.vec3i(*shape3)], outputs=[occupied],
               device=device, record_tape=False)
@@ -192,7 +195,7 @@ class DeviceScene:
         for such a brick; ``warp_mas.bricks``): what lets the exact march jump across empty
         space."""
         if self._bricks is None:
-            self._bricks = make_bricks(self.extinction, self.shape3, self.device)
+            self._bricks = make_bricks(self.extinction, self.shape3, self.device, self.threads)
         return self._bricks
 
     @property

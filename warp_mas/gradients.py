@@ -145,7 +145,7 @@ class DifferentiablePropagation:
                         record_tape=False, threads=threads_for(n, "cells", ds.threads), balance=1,
                         sliced={"absorption": 0, "transmission": 0, "extinction": 0})
         box_lo, box_hi = self._absorbing_box(absorption)
-        bricks = make_bricks(extinction, ds.shape3, dev) if self.method == "exact" else None
+        bricks = make_bricks(extinction, ds.shape3, dev, ds.threads) if self.method == "exact" else None
         blackboard = Blackboard(nl, self.grid, dev, floating=self.method == "exact")
         if self.method == "bresenham":
             cast_bresenham(ds, blackboard, ds.all_rays, absorption=absorption, record_tape=False)

@@ -211,7 +211,7 @@ def surface_medium(dscene: DeviceScene, absorption: np.ndarray):
     # the march is not clipped to the (smaller) box of the trimmed cells: a segment that
     # enters a clip box through a corner can start its walk one cell off (measured: 5e-4 of the
     # reflected light moved when one empty cell got a = 1e-6); the empty bricks do the skipping
-    bricks = make_bricks(sigma, dscene.shape3, dscene.device)
+    bricks = make_bricks(sigma, dscene.shape3, dscene.device, dscene.threads)
     return [sigma, dscene.shape_vec, wp.vec3i(0, 0, 0), wp.vec3i(*dscene.shape3), bricks]
 
 
