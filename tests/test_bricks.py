@@ -1,45 +1,58 @@
-"""The brick distance field the exact march jumps with (``warp_mas.bricks``), against brute force."""
+"""The brick field the exact march jumps with (``warp_mas.bricks``), against brute force."""
 
 import itertools
 
 import numpy as np
 import pytest
 
-from warp_mas.bricks import MAX_DISTANCE, brick_distance
+from warp_mas.bricks import MAX_REACH, forward_reach, octant_signs
 
 
-def brute_distance(occupied: np.ndarray) -> np.ndarray:
-    """Chebyshev distance from every brick to the nearest occupied one, by trying them all."""
-    full = np.full(occupied.shape, MAX_DISTANCE, np.int64)
-    marks = np.argwhere(occupied)
+def brute_reach(occupied: np.ndarray, signs) -> np.ndarray:
+    """Per brick, the largest power of two k <= MAX_REACH whose cube of bricks b + sign * j,
+    j in [0, k - 1]^3, holds no occupied brick inside the grid: every cube tried in full."""
+    shape = np.array(occupied.shape)
+    out = np.zeros(occupied.shape, np.int64)
     for index in itertools.product(*[range(n) for n in occupied.shape]):
-        if len(marks):
-            full[index] = min(MAX_DISTANCE, int(np.abs(marks - np.array(index)).max(axis=1).min()))
-    return full
+        k = 1
+        while k <= MAX_REACH:
+            ranges = []
+            for axis, sign in enumerate(signs):
+                ends = sorted((index[axis], index[axis] + sign * (k - 1)))
+                ranges.append(slice(max(ends[0], 0), min(ends[1], shape[axis] - 1) + 1))
+            if occupied[tuple(ranges)].any():
+                break
+            out[index] = k
+            if k >= shape.max():
+                break
+            k *= 2
+    return out
 
 
 @pytest.mark.parametrize("shape, density, seed", [((1, 9, 13), 0.05, 0), ((1, 20, 7), 0.01, 1), ((6, 5, 8), 0.04, 2),
                                                   ((4, 11, 3), 0.15, 3), ((1, 1, 30), 0.05, 4), ((7, 7, 7), 0.003, 5)])
-def test_distance_is_the_chebyshev_distance_to_the_nearest_absorbing_brick(shape, density, seed):
+def test_reach_is_the_largest_empty_cube_ahead(shape, density, seed):
     rng = np.random.default_rng(seed)
     occupied = rng.random(shape) < density
     occupied.flat[rng.integers(occupied.size)] = True
-    got = brick_distance(occupied)
-    assert got.dtype == np.uint8 and got.shape == shape
-    np.testing.assert_array_equal(got, brute_distance(occupied))
-    assert (got[occupied] == 0).all() and (got[~occupied] >= 1).all()
+    got = forward_reach(occupied)
+    assert got.dtype == np.uint8 and got.shape == (8,) + shape
+    for octant in range(8):
+        np.testing.assert_array_equal(got[octant], brute_reach(occupied, octant_signs(octant)), err_msg=f"octant {octant}")
+    assert (got[:, occupied] == 0).all() and (got[:, ~occupied] >= 1).all()
 
 
 def test_no_absorbing_brick_and_every_brick_absorbing():
-    assert (brick_distance(np.zeros((3, 4, 5), bool)) == MAX_DISTANCE).all()
-    assert (brick_distance(np.ones((1, 4, 5), bool)) == 0).all()
+    assert (forward_reach(np.zeros((3, 4, 5), bool)) == 8).all()  # 8 >= every extent: the whole grid
+    assert (forward_reach(np.ones((1, 4, 5), bool)) == 0).all()
 
 
-def test_distances_stop_at_the_largest_byte():
+def test_reach_stops_at_the_largest_power_of_two_in_a_byte():
     occupied = np.zeros((1, 1, 300), bool)
-    occupied[0, 0, 0] = True
-    got = brick_distance(occupied)
-    assert got[0, 0, 254] == 254 and (got[0, 0, 255:] == MAX_DISTANCE).all()
+    occupied[0, 0, 299] = True
+    got = forward_reach(occupied)
+    assert got[1, 0, 0, 0] == MAX_REACH and got[0, 0, 0, 0] == MAX_REACH  # 299 bricks of room ahead
+    assert got[0, 0, 0, 298] == 1 and got[1, 0, 0, 298] == MAX_REACH  # ahead along +x: the absorber
 
 
 @pytest.mark.parametrize("shape3", [(1, 45, 70), (37, 29, 45), (16, 32, 17), (1, 1, 5)])

@@ -134,7 +134,7 @@ def test_exact_march_jumps_across_cubes_of_empty_bricks_bit_for_bit(shape):
         ds = DeviceScene(scene, DEVICE)
         field = ds.bricks.numpy()
         if variant == "distance":
-            assert field.max() >= 3, "the scene should have cubes of empty bricks"
+            assert field.max() >= 4, "the scene should have cubes of empty bricks"
         elif variant == "one brick":
             ds._bricks = wp.array(np.minimum(field, 1), dtype=wp.uint8, device=ds.device)
         else:

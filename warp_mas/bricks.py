@@ -1,19 +1,24 @@
-"""How far empty space reaches around each brick of cells: what the exact march jumps across.
+"""How far empty space reaches ahead of each brick of cells: what the exact march jumps across.
 
 The grid is cut into bricks of ``16**3`` cells (``kernels.exact.BRICK_SIZE``; a 2D grid's
-single z layer is one brick thick). For each brick, :func:`brick_distance` gives the Chebyshev
-distance, in bricks, to the nearest brick that holds any absorption: 0 for such a brick, ``k``
-when every brick within ``k - 1`` of it is empty. The march (``kernels.exact.optical_depth``)
-then crosses the whole cube of ``2k - 1`` bricks around the brick it enters in one jump
-(``walk.step_jump``), where a field of empty / not empty lets it cross one brick at a time.
+single z layer is one brick thick). A segment moves one way along each axis, so what matters
+to it is the empty space ahead. For each of the 8 octants of travel (the signs of the steps
+along z, y, x) and each brick, :func:`forward_reach` gives the side ``k`` of the largest cube
+of bricks starting at that brick and reaching ``k - 1`` bricks ahead along each axis in that
+octant, all empty (bricks beyond the grid count as empty): a power of two up to 128, 0 for a
+brick that absorbs. Entering an empty brick, the march (``kernels.exact.optical_depth``) crosses
+that whole cube in one jump (``walk.step_jump``), where a field of empty / not empty lets it
+cross one brick at a time.
 
 A jump lands on the very floats the cell-by-cell walk reaches (every crossing comes from its
 plane index), so the field changes only how many iterations a segment takes, never its result.
-On the 2D 512^2 benchmark room (one light) it cut the march's iterations from 6.1 M to 3.4 M and
-its jumps from 1.95 M to 0.64 M. With the march reading the field only on entering a brick, the
-exact gather on one thread, against the one-brick jumps before (separate processes, alternated,
-same records): 2D 512^2 2.2x faster (0.14 s to 0.063 s), 1024^2 3.5x (1.2 s to 0.34 s), 3D
-64^3 1.2-1.3x, 128^3 1.2-1.3x (1.0 s to 0.8 s: its glass ball and box leave less empty space).
+Measured on one thread, the exact gather (same records): with jumps across the symmetric cube of
+empty bricks around a brick (the distance to the nearest absorbing one) instead of one brick a
+jump, 2D 512^2 2.2x faster (0.14 s to 0.063 s; iterations 6.1 M to 3.4 M), 1024^2 3.5x (1.2 s to
+0.34 s), 3D 128^3 1.2-1.3x; reaching ahead only (this field) another 1.07x at 512^2, 1.18x at
+1024^2 and 1.12x at 128^3. Powers of two make the field cheap (one doubling per step, under
+1 ms at 1024^2 where growing the cubes one brick a step took 6.5 ms) and give at least half the
+largest cube.
 """
 
 from __future__ import annotations
@@ -22,35 +27,50 @@ import numpy as np
 
 from .kernels.exact import BRICK_SIZE
 
-#: The largest distance stored (a ``uint8``): beyond it the cube is just not grown further.
-MAX_DISTANCE = 255
+#: The largest cube side stored (a power of two that fits a ``uint8``).
+MAX_REACH = 128
 
 
-def brick_distance(occupied: np.ndarray) -> np.ndarray:
-    """For a grid of bricks (``occupied``: True where a brick holds absorption, any shape), the
-    Chebyshev distance in bricks from each brick to the nearest occupied one, as ``uint8``: 0 on
-    an occupied brick, capped at :data:`MAX_DISTANCE` (also where no brick is occupied).
+def octant_signs(octant: int) -> tuple[int, int, int]:
+    """The step signs along (z, y, x) of an octant index: bit 4 for z, 2 for y, 1 for x set
+    where the steps are negative (as ``kernels.exact.optical_depth`` picks its octant)."""
+    return tuple(-1 if octant & bit else 1 for bit in (4, 2, 1))
 
-    Grown one brick a step: a brick is within ``k`` of an occupied brick when it is within one
-    (along every axis, a cube) of a brick within ``k - 1``. The cube's dilation separates into
-    one shift per axis."""
-    covered = np.asarray(occupied, dtype=bool).copy()
-    distance = np.full(covered.shape, MAX_DISTANCE, dtype=np.uint8)
-    distance[covered] = 0
-    for k in range(1, MAX_DISTANCE):
-        if covered.all() or not covered.any():
-            break
-        grown = covered.copy()
-        for axis in range(grown.ndim):
-            if grown.shape[axis] < 2:
-                continue
-            along = np.moveaxis(grown, axis, 0)  # a view: writes go to ``grown``
-            before = along.copy()
-            along[1:] |= before[:-1]
-            along[:-1] |= before[1:]
-        distance[grown & ~covered] = k
-        covered = grown
-    return distance
+
+def forward_reach(occupied: np.ndarray) -> np.ndarray:
+    """For a ``(nz, ny, nx)`` grid of bricks (``occupied``: True where a brick holds absorption),
+    the ``(8, nz, ny, nx)`` uint8 field of :data:`octant_signs` octants: per brick, the largest
+    power of two ``k <= MAX_REACH`` such that every brick ``b + sign * j``, ``j`` in
+    ``[0, k - 1]^3``, inside the grid is empty; 0 on an occupied brick.
+
+    By doubling: a cube of side ``2k`` is the union of the 8 cubes of side ``k`` at offsets
+    ``sign * k * e``, ``e`` in ``{0, 1}^3``, and that union separates into one shift per axis."""
+    occupied = np.asarray(occupied, dtype=bool)
+    if occupied.ndim != 3:
+        raise ValueError(f"occupied must be a 3D grid of bricks, got shape {occupied.shape}")
+    out = np.zeros((8,) + occupied.shape, dtype=np.uint8)
+    flat = occupied.shape[0] == 1  # a 2D grid: the z sign changes nothing
+    for octant in range(4 if flat else 8):
+        signs = octant_signs(octant)
+        reach = out[octant]
+        empty = ~occupied
+        k = 1
+        while True:
+            reach[empty] = k
+            if k >= min(MAX_REACH, max(occupied.shape)) or not empty.any():
+                break
+            for axis in range(3):
+                if k >= occupied.shape[axis]:
+                    continue  # the shifted cubes lie beyond the grid: empty
+                along = np.moveaxis(empty, axis, 0)  # a view: the AND writes into ``empty``
+                if signs[axis] > 0:
+                    along[:-k] &= along[k:]
+                else:
+                    along[k:] &= along[:-k]
+            k *= 2
+    if flat:
+        out[4:] = out[:4]
+    return out
 
 
 def absorbs(values: np.ndarray) -> np.ndarray:

@@ -14,7 +14,7 @@ import numpy as np
 import warp as wp
 
 from . import host_buffers
-from .bricks import absorbs, brick_distance, brick_occupancy
+from .bricks import absorbs, brick_occupancy, forward_reach
 from .kernels.exact import BRICK_SIZE, brick_count, mark_bricks
 from .kernels.shading import FALLOFF_CODES
 from .quiet import init_warp
@@ -73,9 +73,9 @@ def upload_vec3(values: np.ndarray, device) -> wp.array:
 
 def make_bricks(extinction: wp.array, shape3, device, threads: int = 1) -> wp.array:
     """The march's brick field of an extinction field (flat ``(n_cells,)`` vec3) on ``device``:
-    per brick, the distance in bricks to the nearest one that absorbs
-    (``warp_mas.bricks.brick_distance``). The occupancy comes from NumPy on the CPU (in slabs on
-    ``threads`` threads), from ``kernels.exact.mark_bricks`` on a GPU."""
+    per octant of travel and brick, the side of the empty cube of bricks ahead
+    (``warp_mas.bricks.forward_reach``). The occupancy comes from NumPy on the CPU (by rows of
+    bricks on ``threads`` threads), from ``kernels.exact.mark_bricks`` on a GPU."""
     if wp.get_device(device).is_cpu:
         return upload_bricks(brick_occupancy(extinction.numpy(), shape3, threads), shape3, device)
     occupied = wp.zeros(brick_count(shape3), dtype=wp.uint8, device=device)
@@ -85,10 +85,11 @@ def make_bricks(extinction: wp.array, shape3, device, threads: int = 1) -> wp.ar
 
 
 def upload_bricks(occupied: np.ndarray, shape3, device) -> wp.array:
-    """The march's brick field (``brick_distance``) of a flat brick occupancy, on ``device``."""
+    """The march's brick field (``forward_reach``, ``(8 * n_bricks,)`` uint8: octant-major) of a
+    flat brick occupancy, on ``device``."""
     grid = tuple(-(-int(n) // BRICK_SIZE) for n in shape3)
-    distance = brick_distance(np.asarray(occupied, bool).reshape(grid)).reshape(-1)
-    return wp.array(distance, dtype=wp.uint8, device=device)
+    reach = forward_reach(np.asarray(occupied, bool).reshape(grid)).reshape(-1)
+    return wp.array(reach, dtype=wp.uint8, device=device)
 
 
 @functools.lru_cache(maxsize=8)
@@ -191,9 +192,9 @@ class DeviceScene:
 
     @property
     def bricks(self) -> wp.array:
-        """Per brick of 16**3 cells, the distance in bricks to the nearest one that absorbs (0
-        for such a brick; ``warp_mas.bricks``): what lets the exact march jump across empty
-        space."""
+        """Per octant of travel and brick of 16**3 cells, the side of the empty cube of bricks
+        ahead (0 for a brick that absorbs; ``warp_mas.bricks``): what lets the exact march jump
+        across empty space."""
         if self._bricks is None:
             self._bricks = make_bricks(self.extinction, self.shape3, self.device, self.threads)
         return self._bricks

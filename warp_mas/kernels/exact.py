@@ -50,8 +50,8 @@ def clip_to_box(p: wp.vec3, d: wp.vec3, lo: wp.vec3, hi: wp.vec3) -> wp.vec2:
 
 @wp.func
 def region_room(c: int, s: int, n: int, left: int, r: int) -> int:
-    """Crossings along one axis that keep cell index ``c`` (moving by ``s``) inside the cube of
-    bricks within ``r`` of its own brick (``r = 0``: the brick itself), on a grid of ``n`` cells
+    """Crossings along one axis that keep cell index ``c`` (moving by ``s``) inside the bricks
+    from its own to ``r`` further ahead (``r = 0``: its own brick), on a grid of ``n`` cells
     along that axis, at most ``left``."""
     room = int(0)
     b = c >> BRICK_SHIFT
@@ -76,11 +76,12 @@ def optical_depth(
 
     Only the part of the segment inside ``[box_lo, box_hi)`` (the cells that hold any
     absorption) is walked (``walk.walk_begin``): outside it the extinction is zero. Inside,
-    ``bricks`` holds, per brick of ``BRICK**3`` cells, the distance in bricks to the nearest
-    brick that absorbs (``warp_mas.bricks.brick_distance``): entering a brick at distance
-    ``k >= 1``, the walk crosses the empty cube of bricks within ``k - 1`` of it in one jump
-    (``walk.step_jump``). The field is read only on entering a brick (a walk inside an
-    absorbing brick does not look it up again at every cell: 1.11-1.16x). A piece of length 0
+    ``bricks`` holds, per octant of travel (``warp_mas.bricks.octant_signs``) and brick of
+    ``BRICK**3`` cells, the side ``k`` of the empty cube of bricks that starts at the brick and
+    reaches ahead (``warp_mas.bricks.forward_reach``; 0 where the brick absorbs): entering a
+    brick with ``k >= 1``, the walk crosses that cube in one jump (``walk.step_jump``). The
+    field is read only on entering a brick (a walk inside an absorbing brick does not look it up
+    again at every cell: 1.11-1.16x). A piece of length 0
     (the segment touches a cell at an edge or corner) adds nothing. The march carries only the
     walk and the additive ``tau``; nothing multiplies across iterations.
     """
@@ -99,6 +100,9 @@ def optical_depth(
     # in every channel, so the rest of the walk cannot change the result
     opaque = DARK_DEPTH / wp.length(d)
     step = w.step
+    # where this segment's octant of the field starts (bit 4: z steps down, 2: y, 1: x)
+    octant = (wp.where(step[0] < 0, 4, 0) + wp.where(step[1] < 0, 2, 0) + wp.where(step[2] < 0, 1, 0)) \
+        * ((shape[0] + BRICK - 1) >> BRICK_SHIFT) * nb1 * nb2
     cell = w.cell
     left = w.left
     nxt = w.next
@@ -110,11 +114,11 @@ def optical_depth(
             return wp.vec3(OPAQUE_DEPTH)
         if entered != 0 and left[0] + left[1] + left[2] > 0:
             entered = 0
-            r = int(bricks[((cell[0] >> BRICK_SHIFT) * nb1 + (cell[1] >> BRICK_SHIFT)) * nb2
+            r = int(bricks[octant + ((cell[0] >> BRICK_SHIFT) * nb1 + (cell[1] >> BRICK_SHIFT)) * nb2
                            + (cell[2] >> BRICK_SHIFT)]) - 1
             if r >= 0:
                 # empty space: take every crossing that stays inside the cube of empty bricks
-                # within r of this one at once (they add 0); the next crossing leaves the cube
+                # reaching r ahead of this one at once (they add 0); the next crossing leaves it
                 room = wp.vec3i(region_room(cell[0], step[0], shape[0], left[0], r),
                                 region_room(cell[1], step[1], shape[1], left[1], r),
                                 region_room(cell[2], step[2], shape[2], left[2], r))
@@ -150,8 +154,8 @@ def brick_count(shape) -> int:
 @wp.kernel(enable_backward=False)
 def mark_bricks(sigma: wp.array(dtype=wp.vec3), shape: wp.vec3i, bricks: wp.array(dtype=wp.uint8)):
     """``bricks[b] = 1`` for each brick that holds a cell with any extinction (``bricks`` starts
-    at zeros; concurrent writes all store 1): the occupancy ``warp_mas.bricks.brick_distance``
-    turns into the field the march reads."""
+    at zeros; concurrent writes all store 1): the occupancy ``warp_mas.bricks.forward_reach``
+    turns into the field the march reads (on a GPU; the CPU marks it in NumPy)."""
     z, y, x = wp.tid()
     e = sigma[(z * shape[1] + y) * shape[2] + x]
     if e[0] > 0.0 or e[1] > 0.0 or e[2] > 0.0:
