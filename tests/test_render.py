@@ -286,3 +286,28 @@ def test_default_camera_frames_the_grid():
     img = render(scene, camera.replace(size=(33, 33)), background=BLACK)
     assert np.any(img[12:21, 12:21] > 0.0)                        # the box near the image centre
     assert np.all(img[:3] == 0.0) and np.all(img[:, :3] == 0.0)   # border shows the background
+
+
+@pytest.mark.parametrize("position", [(80.0, 70.0, 90.0), (20.0, -30.0, 25.0), (-15.0, 50.0, -20.0)])
+def test_jumps_across_empty_bricks_leave_the_image_as_it_was(position):
+    """Rays cross the empty cubes of bricks ahead of them in one jump (``ViewRenderer.bricks``):
+    the image equals a march through every cell, bit for bit (the jumps land on the very floats
+    the cell-by-cell walk reaches), from cameras outside the grid on several sides."""
+    import warp as wp
+
+    from warp_mas.render import Camera, ViewRenderer
+
+    rng = np.random.default_rng(5)
+    shape = (60, 40, 70)
+    a = np.zeros(shape + (3,), np.float32)
+    for _ in range(6):  # a few opaque boxes and tinted media far apart: wide empty space between
+        lo = rng.integers(0, np.array(shape) - 6)
+        a[tuple(slice(int(v), int(v) + 5) for v in lo)] = rng.choice([1.0, 0.3]) * rng.uniform(0.4, 1.0, 3)
+    scene = wm.Scene(a, [wm.PointLight((55.0, 20.0, 35.0))])
+    result = wm.propagate(scene, "bresenham", device=DEVICE)
+    camera = Camera(position=position, look_at=(30.0, 20.0, 35.0), size=(48, 64))
+    jumping = ViewRenderer(scene, result, device=DEVICE)
+    assert jumping.bricks.numpy().max() >= 2, "the scene should have empty cubes of bricks"
+    every_cell = ViewRenderer(scene, result, device=DEVICE)
+    every_cell.bricks = wp.zeros_like(every_cell.bricks)  # as if every brick held something
+    np.testing.assert_array_equal(jumping.render(camera, samples=2), every_cell.render(camera, samples=2))

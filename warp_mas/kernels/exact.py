@@ -63,6 +63,46 @@ def region_room(c: int, s: int, n: int, left: int, r: int) -> int:
 
 
 @wp.func
+def octant_base(step: wp.vec3i, shape: wp.vec3i) -> int:
+    """Where the brick field (``warp_mas.bricks.forward_reach``, octant-major) of a walk moving
+    by ``step`` starts: its octant (bit 4: z steps down, 2: y, 1: x) times the bricks per
+    octant."""
+    nb = wp.vec3i((shape[0] + BRICK - 1) >> BRICK_SHIFT, (shape[1] + BRICK - 1) >> BRICK_SHIFT,
+                  (shape[2] + BRICK - 1) >> BRICK_SHIFT)
+    octant = wp.where(step[0] < 0, 4, 0) + wp.where(step[1] < 0, 2, 0) + wp.where(step[2] < 0, 1, 0)
+    return octant * nb[0] * nb[1] * nb[2]
+
+
+@wp.func
+def other_brick(was: wp.vec3i, cell: wp.vec3i) -> bool:
+    """Whether a crossing from cell ``was`` to ``cell`` entered another brick."""
+    return (was[0] >> BRICK_SHIFT) != (cell[0] >> BRICK_SHIFT) or (was[1] >> BRICK_SHIFT) != (cell[1] >> BRICK_SHIFT) \
+        or (was[2] >> BRICK_SHIFT) != (cell[2] >> BRICK_SHIFT)
+
+
+@wp.func
+def jump_ahead(bricks: wp.array(dtype=wp.uint8), base: int, shape: wp.vec3i, p: wp.vec3, d: wp.vec3,
+               step: wp.vec3i, cell: wp.vec3i, left: wp.vec3i, nxt: wp.vec3, t: float):
+    """On entering a brick: if the field (from ``base``, ``octant_base``) says it is empty, take
+    every crossing that stays inside the cube of empty bricks ahead of it at once (they cross
+    nothing; ``walk.step_jump``), so that the next crossing leaves the cube. Returns
+    ``(jumped, cell, left, next, t)``; unchanged when nothing was taken."""
+    nb1 = (shape[1] + BRICK - 1) >> BRICK_SHIFT
+    nb2 = (shape[2] + BRICK - 1) >> BRICK_SHIFT
+    r = int(bricks[base + ((cell[0] >> BRICK_SHIFT) * nb1 + (cell[1] >> BRICK_SHIFT)) * nb2
+                   + (cell[2] >> BRICK_SHIFT)]) - 1
+    if r >= 0:
+        room = wp.vec3i(region_room(cell[0], step[0], shape[0], left[0], r),
+                        region_room(cell[1], step[1], shape[1], left[1], r),
+                        region_room(cell[2], step[2], shape[2], left[2], r))
+        if room[0] + room[1] + room[2] > 0:
+            jc, jl, jn, jt = step_jump(p, d, step, cell, left, nxt, t, room)
+            if jl[0] + jl[1] + jl[2] < left[0] + left[1] + left[2]:
+                return int(1), jc, jl, jn, jt
+    return int(0), cell, left, nxt, t
+
+
+@wp.func
 def optical_depth(
     sigma: wp.array(dtype=wp.vec3),
     shape: wp.vec3i,
@@ -94,15 +134,11 @@ def optical_depth(
         return tau
     stride0 = shape[1] * shape[2]
     stride1 = shape[2]
-    nb1 = (shape[1] + BRICK - 1) >> BRICK_SHIFT
-    nb2 = (shape[2] + BRICK - 1) >> BRICK_SHIFT
     # past this optical depth (in units of the segment parameter) exp(-tau) is 0 in float32
     # in every channel, so the rest of the walk cannot change the result
     opaque = DARK_DEPTH / wp.length(d)
     step = w.step
-    # where this segment's octant of the field starts (bit 4: z steps down, 2: y, 1: x)
-    octant = (wp.where(step[0] < 0, 4, 0) + wp.where(step[1] < 0, 2, 0) + wp.where(step[2] < 0, 1, 0)) \
-        * ((shape[0] + BRICK - 1) >> BRICK_SHIFT) * nb1 * nb2
+    base = octant_base(step, shape)
     cell = w.cell
     left = w.left
     nxt = w.next
@@ -114,22 +150,9 @@ def optical_depth(
             return wp.vec3(OPAQUE_DEPTH)
         if entered != 0 and left[0] + left[1] + left[2] > 0:
             entered = 0
-            r = int(bricks[octant + ((cell[0] >> BRICK_SHIFT) * nb1 + (cell[1] >> BRICK_SHIFT)) * nb2
-                           + (cell[2] >> BRICK_SHIFT)]) - 1
-            if r >= 0:
-                # empty space: take every crossing that stays inside the cube of empty bricks
-                # reaching r ahead of this one at once (they add 0); the next crossing leaves it
-                room = wp.vec3i(region_room(cell[0], step[0], shape[0], left[0], r),
-                                region_room(cell[1], step[1], shape[1], left[1], r),
-                                region_room(cell[2], step[2], shape[2], left[2], r))
-                if room[0] + room[1] + room[2] > 0:
-                    jc, jl, jn, jt = step_jump(p, d, step, cell, left, nxt, t, room)
-                    if jl[0] + jl[1] + jl[2] < left[0] + left[1] + left[2]:
-                        cell = jc
-                        left = jl
-                        nxt = jn
-                        t = jt
-                        continue
+            jumped, cell, left, nxt, t = jump_ahead(bricks, base, shape, p, d, step, cell, left, nxt, t)
+            if jumped != 0:
+                continue
         axis = step_axis(left, nxt)
         t_next = step_end(nxt, axis, t, w.t_end)
         if t_next > t:  # a piece of length 0 (edge or corner contact) adds nothing
@@ -140,8 +163,7 @@ def optical_depth(
         else:
             was = cell
             cell, left, nxt = step_cross(p, d, step, cell, left, nxt, axis)
-            if (was[0] >> BRICK_SHIFT) != (cell[0] >> BRICK_SHIFT) or (was[1] >> BRICK_SHIFT) != (cell[1] >> BRICK_SHIFT) \
-                    or (was[2] >> BRICK_SHIFT) != (cell[2] >> BRICK_SHIFT):
+            if other_brick(was, cell):
                 entered = 1
     return tau * wp.length(d)
 
