@@ -121,9 +121,9 @@ def optical_depth(
     reaches ahead (``warp_mas.bricks.forward_reach``; 0 where the brick absorbs): entering a
     brick with ``k >= 1``, the walk crosses that cube in one jump (``walk.step_jump``). The
     field is read only on entering a brick (a walk inside an absorbing brick does not look it up
-    again at every cell: 1.11-1.16x). A piece of length 0
-    (the segment touches a cell at an edge or corner) adds nothing. The march carries only the
-    walk and the additive ``tau``; nothing multiplies across iterations.
+    again at every cell: 1.11-1.16x; ``jump_ahead``). A piece of length 0 (the segment touches a
+    cell at an edge or corner) adds nothing. The march carries only the walk and the additive
+    ``tau``; nothing multiplies across iterations.
     """
     tau = wp.vec3(0.0)
     if box_hi[0] <= box_lo[0] or box_hi[1] <= box_lo[1] or box_hi[2] <= box_lo[2]:
