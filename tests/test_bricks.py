@@ -5,7 +5,16 @@ import itertools
 import numpy as np
 import pytest
 
-from warp_mas.bricks import MAX_REACH, forward_reach, octant_signs
+from warp_mas.bricks import forward_reach
+
+#: The largest cube side the field stores (a power of two in a byte).
+MAX_REACH = 128
+
+
+def octant_signs(octant: int) -> tuple[int, int, int]:
+    """The kernel's octant index (``kernels.exact.octant_base``): bit 4 set where z steps down,
+    2 for y, 1 for x."""
+    return (-1 if octant & 4 else 1, -1 if octant & 2 else 1, -1 if octant & 1 else 1)
 
 
 def brute_reach(occupied: np.ndarray, signs) -> np.ndarray:

@@ -16,6 +16,24 @@ from devices import DEVICE
 THP = Path("/sys/kernel/mm/transparent_hugepage/enabled")
 
 
+def huge_page_bytes(array: np.ndarray) -> int:
+    """Bytes in transparent huge pages of the mappings that hold ``array``, as the kernel reports
+    them in ``/proc/self/smaps`` (``AnonHugePages``), at most ``array.nbytes`` (neighbouring
+    mappings may be merged into one)."""
+    start = array.__array_interface__["data"][0]
+    end = start + array.nbytes
+    total, inside = 0, False
+    with open("/proc/self/smaps") as smaps:
+        for line in smaps:
+            head = line.split(None, 1)[0]
+            if "-" in head and not head.endswith(":"):
+                lo, hi = (int(v, 16) for v in head.split("-"))
+                inside = lo < end and start < hi
+            elif inside and head == "AnonHugePages:":
+                total += int(line.split()[1]) * 1024
+    return min(total, array.nbytes)
+
+
 def thp_mode() -> str | None:
     """The bracketed mode of the kernel's transparent huge pages, or None where there are none."""
     try:
@@ -54,10 +72,10 @@ def test_large_host_buffers_get_huge_pages():
     host_buffers.release()
     board = host_buffers.take((1, 1 << 20, 4), np.int64, zero=True)  # 32 MB, as a blackboard
     board.fill(1)  # first touch
-    assert host_memory.huge_page_bytes(board) >= 2 << 20
+    assert huge_page_bytes(board) >= 2 << 20
     scratch = th.take_buffer((1 << 20, 4), np.int64)
     scratch.fill(1)
-    assert host_memory.huge_page_bytes(scratch) >= 2 << 20
+    assert huge_page_bytes(scratch) >= 2 << 20
     del board
     host_buffers.release()
 

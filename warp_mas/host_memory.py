@@ -52,24 +52,3 @@ def zeros(shape, dtype) -> np.ndarray:
         pass
     return np.frombuffer(region, dtype=dtype, count=count).reshape(shape)
 
-
-def huge_page_bytes(array: np.ndarray) -> int:
-    """Bytes in transparent huge pages of the mappings that hold ``array`` (Linux; 0 elsewhere),
-    from ``/proc/self/smaps``, at most ``array.nbytes`` (the kernel may merge neighbouring
-    mappings into one, so this is a bound, not an exact count)."""
-    start = array.__array_interface__["data"][0]
-    end = start + array.nbytes
-    total = 0
-    try:
-        with open("/proc/self/smaps") as smaps:
-            inside = False
-            for line in smaps:
-                head = line.split(None, 1)[0]
-                if "-" in head and not head.endswith(":"):
-                    lo, hi = (int(v, 16) for v in head.split("-"))
-                    inside = lo < end and start < hi
-                elif inside and head == "AnonHugePages:":
-                    total += int(line.split()[1]) * 1024
-    except OSError:
-        return 0
-    return min(total, array.nbytes)
